@@ -1,0 +1,261 @@
+//! METIS (Karypis & Kumar 1998) behind the [`Partitioner`] trait: the adapter.
+//!
+//! A small module that converts the CSR graph and the `f64` weights to METIS's 32-bit integers,
+//! sets the options that make METIS deterministic, calls the C library (vendored build, through
+//! the `metis` crate) and wraps its error codes. It also repairs the rare empty part METIS may
+//! leave, because the rest of the project relies on every rank owning a cell.
+//!
+//! Only compiled with the `metis` cargo feature (on by default).
+//!
+//! # Weights
+//!
+//! METIS balances integer vertex weights. The `f64` weights are multiplied by
+//! `scale = min(1e6 / max_weight, 2^28 / total_weight)` and rounded: the heaviest cell maps to
+//! about a million (six significant digits for the balance) unless that would push the sum past
+//! 2^28, which keeps METIS's internal sums (coarse vertex weights, part weights times the
+//! imbalance tolerance) far from `i32` overflow. A positive weight never rounds to 0 but to at
+//! least 1: a zero-weight vertex is free for METIS's balance, and a light-but-nonzero cell is
+//! not free. Cells of weight exactly 0 stay 0 (METIS accepts them and places them for the cut
+//! alone). If every weight is 0, unit weights are used (balance cell counts).
+
+use std::time::Instant;
+
+use ::metis as m;
+use m::Idx;
+
+use crate::{finish, single_part, Detail, PartitionError, PartitionInfo, Partitioner, Problem};
+
+/// Which METIS algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MetisMethod {
+    /// `METIS_PartGraphKway`: multilevel k-way (registry name `metis-kway`).
+    #[default]
+    Kway,
+    /// `METIS_PartGraphRecursive`: multilevel recursive bisection (`metis-recursive`).
+    Recursive,
+}
+
+/// METIS graph partitioner; needs [`Problem::graph`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Metis {
+    /// The METIS algorithm.
+    pub method: MetisMethod,
+    /// The seed of METIS's random number generator: fixed, so the same input gives the same
+    /// partition.
+    pub seed: i32,
+    /// METIS's load-imbalance tolerance in thousandths (`ufactor`, e.g. 30 means 1.03); `None`
+    /// keeps METIS's default (30 for k-way, 1 for recursive bisection).
+    pub ufactor: Option<i32>,
+}
+
+impl Default for Metis {
+    fn default() -> Self {
+        Metis {
+            method: MetisMethod::Kway,
+            seed: 1,
+            ufactor: None,
+        }
+    }
+}
+
+impl Partitioner for Metis {
+    fn name(&self) -> &'static str {
+        match self.method {
+            MetisMethod::Kway => "metis-kway",
+            MetisMethod::Recursive => "metis-recursive",
+        }
+    }
+
+    fn partition(
+        &self,
+        problem: &Problem,
+        out: &mut [u32],
+    ) -> Result<PartitionInfo, PartitionError> {
+        let start = Instant::now();
+        let name = self.name();
+        problem.validate(out)?;
+        let graph = problem
+            .graph
+            .ok_or(PartitionError::GraphRequired { algorithm: name })?;
+        let n = problem.cells();
+        graph.validate(n)?;
+        check_undirected(&graph, n)?;
+        let k = problem.parts;
+        if k == 1 {
+            return Ok(single_part(name, start, out));
+        }
+        let fits = |what: &'static str, value: usize| -> Result<Idx, PartitionError> {
+            Idx::try_from(value).map_err(|_| PartitionError::TooLargeForMetis { what, value })
+        };
+        fits("cells", n)?;
+        fits("adjacency entries", graph.adjncy.len())?;
+        let nparts = fits("parts", k)?;
+        // Checked above: every offset and id fits an Idx.
+        let xadj: Vec<Idx> = graph.xadj.iter().map(|&x| x as Idx).collect();
+        let adjncy: Vec<Idx> = graph.adjncy.iter().map(|&x| x as Idx).collect();
+        let (vwgt, weight_scale) = integer_weights(problem.weights)?;
+
+        let mut g = m::Graph::new(1, nparts, &xadj, &adjncy)
+            .map_err(|e| PartitionError::Metis {
+                message: e.to_string(),
+            })?
+            .set_vwgt(&vwgt)
+            .set_option(m::option::Seed(self.seed))
+            .set_option(m::option::NCuts(1));
+        if let Some(u) = self.ufactor {
+            g = g.set_option(m::option::UFactor(u));
+        }
+        let mut part: Vec<Idx> = vec![0; n];
+        let edge_cut = match self.method {
+            MetisMethod::Kway => g.part_kway(&mut part),
+            MetisMethod::Recursive => g.part_recursive(&mut part),
+        }
+        .map_err(|e| PartitionError::Metis {
+            message: e.to_string(),
+        })?;
+        for (o, &p) in out.iter_mut().zip(&part) {
+            *o = p as u32;
+        }
+        if let Some(bad) = out.iter().position(|&p| p as usize >= k) {
+            return Err(PartitionError::Metis {
+                message: format!("returned part {} for cell {bad}", part[bad]),
+            });
+        }
+        let (empty_parts, repaired_cells) = repair_empty_parts(out, problem.weights, k);
+        let detail = Detail::Metis {
+            method: match self.method {
+                MetisMethod::Kway => "kway",
+                MetisMethod::Recursive => "recursive",
+            },
+            edge_cut: edge_cut as i64,
+            weight_scale,
+            empty_parts,
+            repaired_cells,
+        };
+        finish(name, start, problem, out, detail)
+    }
+}
+
+/// The METIS vertex weights and the scale used (see the module docs).
+fn integer_weights(weights: &[f64]) -> Result<(Vec<Idx>, f64), PartitionError> {
+    let max = weights.iter().cloned().fold(0.0, f64::max);
+    let total: f64 = weights.iter().sum();
+    if !(max > 0.0) {
+        return Ok((vec![1; weights.len()], 0.0));
+    }
+    let scale = (1e6 / max).min((1u64 << 28) as f64 / total);
+    let vwgt: Vec<Idx> = weights
+        .iter()
+        .map(|&w| {
+            if w > 0.0 {
+                ((w * scale).round() as Idx).max(1)
+            } else {
+                0
+            }
+        })
+        .collect();
+    // Rounding tiny weights up to 1 adds at most one per cell; refuse what still overflows.
+    let sum: i64 = vwgt.iter().map(|&w| w as i64).sum();
+    if sum > Idx::MAX as i64 / 2 {
+        return Err(PartitionError::TooLargeForMetis {
+            what: "total integer vertex weight",
+            value: sum as usize,
+        });
+    }
+    Ok((vwgt, scale))
+}
+
+/// METIS needs an undirected simple graph: every edge stored both ways, no self-loop, no
+/// duplicate. O(cells + edges) with one transpose.
+fn check_undirected(graph: &crate::Graph, n: usize) -> Result<(), PartitionError> {
+    let bad = |reason: String| Err(PartitionError::BadGraph { reason });
+    let mut mark = vec![usize::MAX; n];
+    for u in 0..n {
+        for &v in graph.neighbours(u) {
+            if v == u {
+                return bad(format!("cell {u} lists itself as a neighbour (self-loop)"));
+            }
+            if mark[v] == u {
+                return bad(format!("cell {u} lists neighbour {v} twice"));
+            }
+            mark[v] = u;
+        }
+    }
+    // Transpose by counting sort; for a symmetric graph the in-lists equal the out-lists.
+    let mut start = vec![0usize; n + 1];
+    for &v in graph.adjncy {
+        start[v + 1] += 1;
+    }
+    for u in 0..n {
+        let (indeg, outdeg) = (start[u + 1], graph.xadj[u + 1] - graph.xadj[u]);
+        if indeg != outdeg {
+            return bad(format!(
+                "not symmetric: cell {u} has {outdeg} neighbours but appears in {indeg} lists"
+            ));
+        }
+        start[u + 1] += start[u];
+    }
+    let mut fill = start.clone();
+    let mut transposed = vec![0usize; graph.adjncy.len()];
+    for u in 0..n {
+        for &v in graph.neighbours(u) {
+            transposed[fill[v]] = u;
+            fill[v] += 1;
+        }
+    }
+    mark.fill(usize::MAX);
+    for v in 0..n {
+        for &u in graph.neighbours(v) {
+            mark[u] = v;
+        }
+        if let Some(&u) = transposed[start[v]..start[v + 1]]
+            .iter()
+            .find(|&&u| mark[u] != v)
+        {
+            return bad(format!(
+                "not symmetric: cell {u} lists {v} but {v} does not list {u}"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Gives each empty part one cell, taken from the part with the most cells (ties: the heavier,
+/// then the lower id): its lightest cell (ties: the lowest index). One cell is the least change
+/// that restores the invariant "every rank owns a cell"; it costs a little cut, which METIS
+/// reports before the repair. Returns (empty parts found, cells moved).
+fn repair_empty_parts(out: &mut [u32], weights: &[f64], k: usize) -> (usize, usize) {
+    let mut sizes = vec![0usize; k];
+    let mut loads = vec![0.0f64; k];
+    for (&p, &w) in out.iter().zip(weights) {
+        sizes[p as usize] += 1;
+        loads[p as usize] += w;
+    }
+    let empty: Vec<usize> = (0..k).filter(|&p| sizes[p] == 0).collect();
+    let mut moved = 0;
+    for &e in &empty {
+        let donor = (0..k)
+            .max_by(|&a, &b| {
+                sizes[a]
+                    .cmp(&sizes[b])
+                    .then(loads[a].total_cmp(&loads[b]))
+                    .then(b.cmp(&a))
+            })
+            .unwrap_or(0);
+        if sizes[donor] < 2 {
+            break; // cannot happen when cells >= k
+        }
+        let cell = (0..out.len())
+            .filter(|&c| out[c] as usize == donor)
+            .min_by(|&a, &b| weights[a].total_cmp(&weights[b]).then(a.cmp(&b)));
+        if let Some(c) = cell {
+            out[c] = e as u32;
+            sizes[donor] -= 1;
+            sizes[e] += 1;
+            loads[donor] -= weights[c];
+            loads[e] += weights[c];
+            moved += 1;
+        }
+    }
+    (empty.len(), moved)
+}

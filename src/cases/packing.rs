@@ -1,0 +1,67 @@
+//! Packing in a box: the solid fraction of the bed's core, away from the walls and the free
+//! surface, measured by sampling a fine lattice of points and testing them against the spheres.
+
+use super::{max_diameter, Metrics};
+use crate::dem::neighbour::CellGrid;
+use crate::dem::{Particles, V3};
+
+/// Distance from the walls (and from the bed surface) excluded from the core, in diameters.
+pub const CORE_MARGIN_DIAMETERS: f64 = 3.0;
+/// Sampling points per diameter along each axis.
+pub const SAMPLES_PER_DIAMETER: f64 = 8.0;
+
+pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
+    let mut m = Metrics::new();
+    let n = p.n_owned;
+    if n == 0 {
+        return m;
+    }
+    let d = max_diameter(p);
+    // The bed top: the 99th percentile of particle tops (robust to a few bouncing particles).
+    let mut tops: Vec<f64> = (0..n).map(|i| p.pos[i].z + p.radius[i]).collect();
+    tops.sort_by(f64::total_cmp);
+    let top = tops[((n as f64 * 0.99) as usize).min(n - 1)];
+    let margin = CORE_MARGIN_DIAMETERS * d;
+    let lo = V3::new(bounds.0.x + margin, bounds.0.y + margin, bounds.0.z + margin);
+    let hi = V3::new(bounds.1.x - margin, bounds.1.y - margin, top - margin);
+    m.insert("bed_height_m".into(), top - bounds.0.z);
+    if (0..3).any(|k| hi[k] <= lo[k]) {
+        m.insert("core_solid_fraction".into(), f64::NAN);
+        return m;
+    }
+    let grid = CellGrid::new(lo - V3::repeat(d), hi + V3::repeat(d), d);
+    let mut cells: Vec<Vec<usize>> = vec![Vec::new(); grid.n_cells()];
+    for i in 0..n {
+        cells[grid.cell_of(&p.pos[i])].push(i);
+    }
+    let h = d / SAMPLES_PER_DIAMETER;
+    let counts = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / h).floor() as usize);
+    let mut inside = 0u64;
+    let mut total = 0u64;
+    for iz in 0..counts[2] {
+        for iy in 0..counts[1] {
+            for ix in 0..counts[0] {
+                let q = lo + V3::new((ix as f64 + 0.5) * h, (iy as f64 + 0.5) * h, (iz as f64 + 0.5) * h);
+                total += 1;
+                let c = grid.coords(&q);
+                let mut hit = false;
+                'search: for z in c[2].saturating_sub(1)..=(c[2] + 1).min(grid.dims[2] - 1) {
+                    for y in c[1].saturating_sub(1)..=(c[1] + 1).min(grid.dims[1] - 1) {
+                        for x in c[0].saturating_sub(1)..=(c[0] + 1).min(grid.dims[0] - 1) {
+                            for &i in &cells[grid.index([x, y, z])] {
+                                if (p.pos[i] - q).norm_squared() < p.radius[i] * p.radius[i] {
+                                    hit = true;
+                                    break 'search;
+                                }
+                            }
+                        }
+                    }
+                }
+                inside += hit as u64;
+            }
+        }
+    }
+    m.insert("core_solid_fraction".into(), inside as f64 / total.max(1) as f64);
+    m.insert("core_samples".into(), total as f64);
+    m
+}

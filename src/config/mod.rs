@@ -1,0 +1,53 @@
+//! Reading files: scenes (and later experiments). Two levels, ripgrep-style: raw serde structs
+//! that mirror the file (unknown keys rejected), then a resolve step that validates every value
+//! and produces plain types the simulator uses without guessing. Every error names the file,
+//! the key and what is allowed, and comes before any work starts.
+
+pub mod overrides;
+pub mod scene;
+
+pub use scene::{load_scene, Scene};
+
+use std::fmt;
+
+/// A configuration error: the file, the dotted key and what went wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: String,
+    pub key: String,
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "{}: {}", self.file, self.message)
+        } else {
+            write!(f, "{}: key `{}`: {}", self.file, self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Deserializes a TOML value into a raw struct, turning serde's error into one that names the
+/// dotted path of the offending key.
+pub fn from_value<T: serde::de::DeserializeOwned>(file: &str, v: toml::Value) -> Result<T, ConfigError> {
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        // serde reports an unknown key at the path of its parent table; name the key itself.
+        let key = match unknown_field(&inner) {
+            Some(k) if path == "." || path.is_empty() => k.to_string(),
+            Some(k) => format!("{path}.{k}"),
+            None if path == "." => String::new(),
+            None => path,
+        };
+        ConfigError { file: file.to_string(), key, message: inner.trim().to_string() }
+    })
+}
+
+fn unknown_field(msg: &str) -> Option<&str> {
+    let rest = msg.strip_prefix("unknown field `")?;
+    rest.split('`').next()
+}

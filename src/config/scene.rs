@@ -1,0 +1,597 @@
+//! Scene files: geometry, materials, insertion, explicit particles, time step, end time and
+//! output cadence. `RawScene` mirrors the TOML; `Scene` is the validated, resolved form.
+
+use super::{from_value, overrides, ConfigError};
+use crate::dem::insertion::InsertionPlan;
+use crate::dem::material::{Material, PairTable, RollingLaw};
+use crate::dem::particles::{ParticleState, V3};
+use crate::dem::stability::{hertz_duration, rayleigh_time, StepLimits};
+use crate::dem::walls::{box_planes, Motion, Shape, Wall};
+use crate::dem::Physics;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RawScene {
+    pub name: String,
+    /// Which scene metrics to compute: "packing" or "generic".
+    #[serde(default)]
+    pub case: Option<String>,
+    pub dt: f64,
+    pub end_time: f64,
+    #[serde(default)]
+    pub gravity: Option<[f64; 3]>,
+    #[serde(default)]
+    pub seed: Option<u64>,
+    #[serde(default)]
+    pub allow_unsafe_dt: bool,
+    pub domain: RawBox,
+    #[serde(default)]
+    pub neighbour: RawNeighbour,
+    pub materials: BTreeMap<String, RawMaterial>,
+    #[serde(default)]
+    pub contact: RawContact,
+    #[serde(default)]
+    pub walls: Vec<RawWall>,
+    #[serde(default)]
+    pub insertion: Vec<RawInsertion>,
+    #[serde(default)]
+    pub particles: Vec<RawParticle>,
+    #[serde(default)]
+    pub output: RawOutput,
+    #[serde(default)]
+    pub safety: RawSafety,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RawBox {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+#[derive(Deserialize, Debug, Clone, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawNeighbour {
+    /// Verlet skin in metres; default 0.2 of the largest diameter.
+    pub skin: Option<f64>,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RawMaterial {
+    pub density: f64,
+    pub youngs_modulus: f64,
+    pub poisson: f64,
+    pub restitution: f64,
+    pub friction: f64,
+    #[serde(default)]
+    pub rolling_friction: f64,
+}
+
+#[derive(Deserialize, Debug, Clone, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawContact {
+    /// Rolling resistance model of every pair with rolling friction: none, constant, viscous, epsd.
+    pub rolling: Option<String>,
+    /// EPSD viscous damping ratio (default 0.3).
+    pub rolling_damping: Option<f64>,
+    #[serde(default)]
+    pub pairs: Vec<RawPair>,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RawPair {
+    pub materials: [String; 2],
+    pub rolling: String,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields, tag = "type", rename_all = "lowercase")]
+pub enum RawWall {
+    Plane {
+        #[serde(default)]
+        name: Option<String>,
+        point: [f64; 3],
+        normal: [f64; 3],
+        material: String,
+        #[serde(default)]
+        rotate: Option<RawRotation>,
+        #[serde(default)]
+        active: Option<[f64; 2]>,
+    },
+    /// Six inward-facing planes.
+    Box {
+        #[serde(default)]
+        name: Option<String>,
+        min: [f64; 3],
+        max: [f64; 3],
+        material: String,
+    },
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RawRotation {
+    pub point: [f64; 3],
+    pub axis: [f64; 3],
+    /// rad/s
+    #[serde(default)]
+    pub omega: Option<f64>,
+    #[serde(default)]
+    pub rpm: Option<f64>,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RawInsertion {
+    pub region: RawBox,
+    pub count: usize,
+    #[serde(default)]
+    pub per_batch: Option<usize>,
+    #[serde(default)]
+    pub first: f64,
+    #[serde(default)]
+    pub every: Option<f64>,
+    #[serde(default)]
+    pub radius: Option<f64>,
+    #[serde(default)]
+    pub diameter: Option<f64>,
+    /// Polydisperse: radius drawn uniformly in [lo, hi].
+    #[serde(default)]
+    pub radius_range: Option<[f64; 2]>,
+    pub material: String,
+    #[serde(default)]
+    pub velocity: Option<[f64; 3]>,
+    #[serde(default)]
+    pub jitter: Option<f64>,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct RawParticle {
+    pub position: [f64; 3],
+    #[serde(default)]
+    pub velocity: Option<[f64; 3]>,
+    #[serde(default)]
+    pub spin: Option<[f64; 3]>,
+    pub radius: f64,
+    pub material: String,
+}
+
+#[derive(Deserialize, Debug, Clone, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawOutput {
+    /// Simulated seconds between samples (time series, progress, VTU frames).
+    pub every: Option<f64>,
+    /// Write VTU frames and a .pvd series.
+    #[serde(default)]
+    pub vtu: bool,
+    /// Simulated seconds between VTU frames (default: `every`).
+    pub vtu_every: Option<f64>,
+    pub dir: Option<String>,
+}
+
+#[derive(Deserialize, Debug, Clone, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawSafety {
+    /// Speed in m/s above which the run stops as exploded (default: 10x the fastest expected).
+    pub max_speed: Option<f64>,
+}
+
+/// The scene metrics family.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CaseKind {
+    Packing,
+    Generic,
+}
+
+#[derive(Clone, Debug)]
+pub struct Output {
+    pub every: f64,
+    pub vtu: bool,
+    pub vtu_every: f64,
+    pub dir: String,
+}
+
+/// A validated scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub file: String,
+    pub name: String,
+    pub case: CaseKind,
+    pub phys: Physics,
+    pub materials: Vec<Material>,
+    pub particles: Vec<ParticleState>,
+    pub insertion: Vec<InsertionPlan>,
+    pub end_time: f64,
+    pub seed: u64,
+    pub output: Output,
+    pub limits: StepLimits,
+    /// The resolved TOML document (after overrides), for provenance.
+    pub doc: toml::Value,
+}
+
+/// Reads a scene file and applies `--set` overrides.
+pub fn load_scene(path: &Path, sets: &[String]) -> Result<Scene, ConfigError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError { file: file.clone(), key: String::new(), message: format!("cannot read: {e}") })?;
+    parse_scene(&file, &text, sets)
+}
+
+/// Parses scene text (`file` names it in errors).
+pub fn parse_scene(file: &str, text: &str, sets: &[String]) -> Result<Scene, ConfigError> {
+    let mut doc: toml::Value = toml::from_str(text)
+        .map_err(|e| ConfigError { file: file.to_string(), key: String::new(), message: e.to_string() })?;
+    overrides::apply_all(file, &mut doc, sets)?;
+    let raw: RawScene = from_value(file, doc.clone())?;
+    resolve(file, raw, doc)
+}
+
+struct Check<'a> {
+    file: &'a str,
+}
+
+impl Check<'_> {
+    fn err(&self, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
+        ConfigError { file: self.file.to_string(), key: key.into(), message: message.into() }
+    }
+    fn positive(&self, key: &str, v: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(key, format!("= {v}: must be a finite number > 0")))
+        }
+    }
+    fn non_negative(&self, key: &str, v: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.err(key, format!("= {v}: must be a finite number >= 0")))
+        }
+    }
+    fn range(&self, key: &str, v: f64, lo: f64, hi: f64, what: &str) -> Result<(), ConfigError> {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(self.err(key, format!("= {v}: {what}")))
+        }
+    }
+    fn finite3(&self, key: &str, v: [f64; 3]) -> Result<V3, ConfigError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(V3::from(v))
+        } else {
+            Err(self.err(key, format!("= {v:?}: all three components must be finite")))
+        }
+    }
+    fn material(&self, key: &str, name: &str, index: &BTreeMap<String, u16>) -> Result<u16, ConfigError> {
+        index.get(name).copied().ok_or_else(|| {
+            let names: Vec<&str> = index.keys().map(|s| s.as_str()).collect();
+            self.err(key, format!("unknown material \"{name}\"; defined: {}", names.join(", ")))
+        })
+    }
+}
+
+fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigError> {
+    let c = Check { file };
+    c.positive("dt", raw.dt)?;
+    c.non_negative("end_time", raw.end_time)?;
+    let case = match raw.case.as_deref().unwrap_or("generic") {
+        "packing" => CaseKind::Packing,
+        "generic" => CaseKind::Generic,
+        other => return Err(c.err("case", format!("unknown case \"{other}\"; allowed: packing, generic"))),
+    };
+    let gravity = c.finite3("gravity", raw.gravity.unwrap_or([0.0, 0.0, -9.81]))?;
+    let lo = c.finite3("domain.min", raw.domain.min)?;
+    let hi = c.finite3("domain.max", raw.domain.max)?;
+    if (0..3).any(|k| lo[k] >= hi[k]) {
+        return Err(c.err("domain", format!("min {:?} must be below max {:?} on every axis", raw.domain.min, raw.domain.max)));
+    }
+
+    // Materials, indexed in name order (deterministic).
+    if raw.materials.is_empty() {
+        return Err(c.err("materials", "at least one material is needed"));
+    }
+    let mut index = BTreeMap::new();
+    let mut materials = Vec::new();
+    for (name, m) in &raw.materials {
+        let k = |f: &str| format!("materials.{name}.{f}");
+        c.positive(&k("density"), m.density)?;
+        c.positive(&k("youngs_modulus"), m.youngs_modulus)?;
+        c.range(&k("poisson"), m.poisson, -0.999, 0.5, "Poisson's ratio must be in (-1, 0.5]")?;
+        c.range(&k("restitution"), m.restitution, 0.0, 1.0, "restitution must be in [0, 1]")?;
+        c.non_negative(&k("friction"), m.friction)?;
+        c.non_negative(&k("rolling_friction"), m.rolling_friction)?;
+        index.insert(name.clone(), materials.len() as u16);
+        materials.push(Material {
+            name: name.clone(),
+            density: m.density,
+            youngs_modulus: m.youngs_modulus,
+            poisson: m.poisson,
+            restitution: m.restitution,
+            friction: m.friction,
+            rolling_friction: m.rolling_friction,
+        });
+    }
+
+    let law_of = |key: &str, s: &str| {
+        RollingLaw::parse(s).ok_or_else(|| {
+            c.err(key, format!("unknown rolling model \"{s}\"; allowed: {}", RollingLaw::NAMES.join(", ")))
+        })
+    };
+    let default_law = law_of("contact.rolling", raw.contact.rolling.as_deref().unwrap_or("constant"))?;
+    let rolling_damping = raw.contact.rolling_damping.unwrap_or(0.3);
+    c.non_negative("contact.rolling_damping", rolling_damping)?;
+    let mut pair_laws = BTreeMap::new();
+    for (n, p) in raw.contact.pairs.iter().enumerate() {
+        let key = format!("contact.pairs[{n}]");
+        let a = c.material(&format!("{key}.materials"), &p.materials[0], &index)?;
+        let b = c.material(&format!("{key}.materials"), &p.materials[1], &index)?;
+        let law = law_of(&format!("{key}.rolling"), &p.rolling)?;
+        pair_laws.insert((a.min(b), a.max(b)), law);
+    }
+    let table = PairTable::new(&materials, rolling_damping, |a, b| {
+        *pair_laws.get(&(a.min(b) as u16, a.max(b) as u16)).unwrap_or(&default_law)
+    });
+
+    // Walls.
+    let mut walls = Vec::new();
+    for (n, w) in raw.walls.iter().enumerate() {
+        let key = format!("walls[{n}]");
+        match w {
+            RawWall::Plane { name, point, normal, material, rotate, active } => {
+                let nrm = c.finite3(&format!("{key}.normal"), *normal)?;
+                if nrm.norm() == 0.0 {
+                    return Err(c.err(format!("{key}.normal"), "must not be the zero vector"));
+                }
+                let motion = match rotate {
+                    None => Motion::Fixed,
+                    Some(r) => {
+                        let omega = match (r.omega, r.rpm) {
+                            (Some(w), None) => w,
+                            (None, Some(rpm)) => rpm * 2.0 * std::f64::consts::PI / 60.0,
+                            _ => return Err(c.err(format!("{key}.rotate"), "give exactly one of omega (rad/s) or rpm")),
+                        };
+                        let axis = c.finite3(&format!("{key}.rotate.axis"), r.axis)?;
+                        if axis.norm() == 0.0 {
+                            return Err(c.err(format!("{key}.rotate.axis"), "must not be the zero vector"));
+                        }
+                        Motion::Rotate { point: c.finite3(&format!("{key}.rotate.point"), r.point)?, axis: axis.normalize(), omega }
+                    }
+                };
+                let active = match active {
+                    None => (f64::NEG_INFINITY, f64::INFINITY),
+                    Some([a, b]) if a < b => (*a, *b),
+                    Some(v) => return Err(c.err(format!("{key}.active"), format!("= {v:?}: need [on, off] with on < off"))),
+                };
+                walls.push(Wall {
+                    name: name.clone().unwrap_or_else(|| format!("plane{n}")),
+                    shape: Shape::Plane { point: c.finite3(&format!("{key}.point"), *point)?, normal: nrm.normalize() },
+                    material: c.material(&format!("{key}.material"), material, &index)?,
+                    motion,
+                    active,
+                });
+            }
+            RawWall::Box { name, min, max, material } => {
+                let (a, b) = (c.finite3(&format!("{key}.min"), *min)?, c.finite3(&format!("{key}.max"), *max)?);
+                if (0..3).any(|k| a[k] >= b[k]) {
+                    return Err(c.err(format!("{key}"), "box min must be below max on every axis"));
+                }
+                let m = c.material(&format!("{key}.material"), material, &index)?;
+                let base = name.clone().unwrap_or_else(|| format!("box{n}"));
+                for (s, shape) in box_planes(a, b).into_iter().enumerate() {
+                    walls.push(Wall {
+                        name: format!("{base}.{}", ["x-", "x+", "y-", "y+", "z-", "z+"][s]),
+                        shape,
+                        material: m,
+                        motion: Motion::Fixed,
+                        active: (f64::NEG_INFINITY, f64::INFINITY),
+                    });
+                }
+            }
+        }
+    }
+    if walls.len() > u16::MAX as usize {
+        return Err(c.err("walls", "too many walls"));
+    }
+
+    let seed = raw.seed.unwrap_or(1);
+    let mass_of = |m: u16, r: f64| materials[m as usize].density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+
+    // Explicit particles: ids 0.., in file order.
+    let mut particles = Vec::new();
+    for (n, p) in raw.particles.iter().enumerate() {
+        let key = format!("particles[{n}]");
+        c.positive(&format!("{key}.radius"), p.radius)?;
+        let m = c.material(&format!("{key}.material"), &p.material, &index)?;
+        particles.push(ParticleState {
+            id: n as u64,
+            pos: c.finite3(&format!("{key}.position"), p.position)?,
+            vel: c.finite3(&format!("{key}.velocity"), p.velocity.unwrap_or([0.0; 3]))?,
+            omega: c.finite3(&format!("{key}.spin"), p.spin.unwrap_or([0.0; 3]))?,
+            radius: p.radius,
+            mass: mass_of(m, p.radius),
+            material: m,
+        });
+    }
+    check_overlaps(&c, &particles)?;
+
+    // Insertion plans.
+    let mut insertion = Vec::new();
+    for (n, ins) in raw.insertion.iter().enumerate() {
+        let key = format!("insertion[{n}]");
+        let radius = match (ins.radius, ins.diameter, ins.radius_range) {
+            (Some(r), None, None) => {
+                c.positive(&format!("{key}.radius"), r)?;
+                (r, r)
+            }
+            (None, Some(d), None) => {
+                c.positive(&format!("{key}.diameter"), d)?;
+                (0.5 * d, 0.5 * d)
+            }
+            (None, None, Some([a, b])) => {
+                c.positive(&format!("{key}.radius_range"), a)?;
+                if !(b >= a) {
+                    return Err(c.err(format!("{key}.radius_range"), format!("= [{a}, {b}]: need lo <= hi")));
+                }
+                (a, b)
+            }
+            _ => return Err(c.err(format!("{key}"), "give exactly one of radius, diameter or radius_range")),
+        };
+        if ins.count == 0 {
+            return Err(c.err(format!("{key}.count"), "must be at least 1"));
+        }
+        let per_batch = ins.per_batch.unwrap_or(ins.count);
+        if per_batch == 0 {
+            return Err(c.err(format!("{key}.per_batch"), "must be at least 1"));
+        }
+        let every = ins.every.unwrap_or(0.0);
+        if per_batch < ins.count {
+            c.positive(&format!("{key}.every"), every)?;
+        }
+        c.non_negative(&format!("{key}.first"), ins.first)?;
+        let jitter = ins.jitter.unwrap_or(0.5);
+        c.range(&format!("{key}.jitter"), jitter, 0.0, 1.0, "jitter must be in [0, 1]")?;
+        let (a, b) = (c.finite3(&format!("{key}.region.min"), ins.region.min)?, c.finite3(&format!("{key}.region.max"), ins.region.max)?);
+        if (0..3).any(|k| a[k] >= b[k]) {
+            return Err(c.err(format!("{key}.region"), "min must be below max on every axis"));
+        }
+        insertion.push(InsertionPlan {
+            region: (a, b),
+            count: ins.count,
+            per_batch,
+            first: ins.first,
+            every,
+            radius,
+            material: c.material(&format!("{key}.material"), &ins.material, &index)?,
+            velocity: c.finite3(&format!("{key}.velocity"), ins.velocity.unwrap_or([0.0; 3]))?,
+            jitter,
+            seed: seed.wrapping_add(n as u64 * 7919),
+        });
+    }
+    if particles.is_empty() && insertion.is_empty() {
+        return Err(c.err("particles", "the scene has no particles: give [[particles]] or [[insertion]]"));
+    }
+
+    let radii: Vec<f64> = particles.iter().map(|p| p.radius).chain(insertion.iter().flat_map(|i| [i.radius.0, i.radius.1])).collect();
+    let r_min = radii.iter().copied().fold(f64::INFINITY, f64::min);
+    let r_max = radii.iter().copied().fold(0.0, f64::max);
+    let skin = raw.neighbour.skin.unwrap_or(0.4 * r_max);
+    c.positive("neighbour.skin", skin)?;
+
+    // Fastest expected speed: initial velocities, free fall across the domain, wall surfaces.
+    let height = (hi - lo).norm();
+    let fall = (2.0 * gravity.norm() * height).sqrt();
+    let v_init = particles
+        .iter()
+        .map(|p| p.vel.norm() + p.omega.norm() * p.radius)
+        .chain(insertion.iter().map(|i| i.velocity.norm()))
+        .fold(0.0, f64::max);
+    let v_wall = walls.iter().map(|w| w.max_surface_speed(height)).fold(0.0, f64::max);
+    let v_expected = (v_init + fall + v_wall).max(1e-3);
+
+    // Time-step limits over every material in use, at the smallest radius.
+    let used: Vec<u16> = particles.iter().map(|p| p.material).chain(insertion.iter().map(|i| i.material)).collect();
+    let mut rayleigh = f64::INFINITY;
+    let mut hertz = f64::INFINITY;
+    for &m in &used {
+        let mat = &materials[m as usize];
+        rayleigh = rayleigh.min(rayleigh_time(r_min, mat.density, mat.youngs_modulus, mat.poisson));
+        let mass = mass_of(m, r_min);
+        let partners = used.iter().map(|&o| (o, 0.5 * mass, 0.5 * r_min)).chain(walls.iter().map(|w| (w.material, mass, r_min)));
+        for (o, m_eff, r_eff) in partners {
+            let y = table.get(m, o).y_eff;
+            hertz = hertz.min(hertz_duration(m_eff, r_eff, y, v_expected));
+        }
+    }
+    let limits = StepLimits {
+        rayleigh_s: rayleigh,
+        hertz_s: hertz,
+        impact_speed: v_expected,
+        rayleigh_fraction: StepLimits::RAYLEIGH_FRACTION,
+        steps_per_contact: StepLimits::STEPS_PER_CONTACT,
+    };
+    if !raw.allow_unsafe_dt {
+        if let Some(msg) = limits.check(raw.dt) {
+            return Err(c.err("dt", msg));
+        }
+    }
+    let max_speed = raw.safety.max_speed.unwrap_or(10.0 * v_expected);
+    c.positive("safety.max_speed", max_speed)?;
+
+    let every = raw.output.every.unwrap_or(raw.end_time / 100.0).max(raw.dt);
+    c.positive("output.every", every)?;
+    let vtu_every = raw.output.vtu_every.unwrap_or(every);
+    c.positive("output.vtu_every", vtu_every)?;
+
+    Ok(Scene {
+        file: file.to_string(),
+        name: raw.name.clone(),
+        case,
+        phys: Physics {
+            dt: raw.dt,
+            gravity,
+            skin,
+            table,
+            walls,
+            max_speed,
+            bounds: (lo, hi),
+            max_radius: r_max,
+        },
+        materials,
+        particles,
+        insertion,
+        end_time: raw.end_time,
+        seed,
+        output: Output {
+            every,
+            vtu: raw.output.vtu,
+            vtu_every,
+            dir: raw.output.dir.clone().unwrap_or_else(|| format!("out/{}", raw.name)),
+        },
+        limits,
+        doc,
+    })
+}
+
+/// Explicit particles must not start overlapping: each pair is named in the error.
+fn check_overlaps(c: &Check, ps: &[ParticleState]) -> Result<(), ConfigError> {
+    if ps.len() < 2 {
+        return Ok(());
+    }
+    let r_max = ps.iter().map(|p| p.radius).fold(0.0, f64::max);
+    let cell = 2.0 * r_max;
+    let key = |x: &V3| [0, 1, 2].map(|k| (x[k] / cell).floor() as i64);
+    let mut map: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+    for (i, p) in ps.iter().enumerate() {
+        map.entry(key(&p.pos)).or_default().push(i);
+    }
+    for (i, p) in ps.iter().enumerate() {
+        let k = key(&p.pos);
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    for &j in map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]).map(|v| &v[..]).unwrap_or(&[]) {
+                        if j > i {
+                            let d = (ps[j].pos - p.pos).norm();
+                            if d < p.radius + ps[j].radius {
+                                return Err(c.err(
+                                    format!("particles[{j}]"),
+                                    format!(
+                                        "overlaps particles[{i}]: centres {d:.6e} m apart, radii sum {:.6e} m",
+                                        p.radius + ps[j].radius
+                                    ),
+                                ));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}

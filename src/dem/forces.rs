@@ -1,0 +1,126 @@
+//! The force stage: every listed pair computed once into its slot, then every owned particle
+//! sums its slots in partner-id order and adds its wall contacts in wall order. Summing in a
+//! fixed order is what makes R ranks bit-identical to one.
+
+use super::contact::{hertz_mindlin, ContactInput, Rolling};
+use super::material::PairTable;
+use super::neighbour::Contacts;
+use super::particles::{Particles, V3};
+use super::walls::{Wall, WallFrame};
+
+/// Work counters of one force evaluation.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ForceStats {
+    pub pairs_checked: u64,
+    pub contacts: u64,
+    pub wall_contacts: u64,
+}
+
+/// Computes forces and torques on every owned particle of `p`.
+pub fn compute<R: Rolling>(
+    c: &mut Contacts,
+    p: &mut Particles,
+    table: &PairTable,
+    walls: &[Wall],
+    frames: &[WallFrame],
+    dt: f64,
+) -> ForceStats {
+    let mut stats = ForceStats { pairs_checked: c.pairs.len() as u64, ..Default::default() };
+
+    for (s, &(a, b)) in c.pairs.iter().enumerate() {
+        let (a, b) = (a as usize, b as usize);
+        let d = p.pos[b] - p.pos[a];
+        let (ra, rb) = (p.radius[a], p.radius[b]);
+        let rsum = ra + rb;
+        let d2 = d.norm_squared();
+        if d2 >= rsum * rsum {
+            c.active[s] = false;
+            continue;
+        }
+        if !c.active[s] {
+            // A new contact starts without history.
+            c.hist[s] = Default::default();
+            c.active[s] = true;
+        }
+        stats.contacts += 1;
+        let dist = d2.sqrt();
+        // Coincident centres have no normal; pick a fixed one so the result stays defined.
+        let n = if dist > 0.0 { d / dist } else { V3::z() };
+        let (ma, mb) = (p.mass[a], p.mass[b]);
+        let (wa, wb) = (p.omega[a], p.omega[b]);
+        let v_rot = (wa * ra + wb * rb).cross(&n);
+        let input = ContactInput {
+            n,
+            delta_n: rsum - dist,
+            r_eff: ra * rb / rsum,
+            m_eff: ma * mb / (ma + mb),
+            v_ij: p.vel[a] - p.vel[b] + v_rot,
+            v_rot,
+            w_rel: wa - wb,
+            r_i: ra,
+            m_i: ma,
+            r_j: rb,
+            m_j: mb,
+        };
+        let params = table.get(p.material[a], p.material[b]);
+        let out = hertz_mindlin::<R>(params, &input, &mut c.hist[s], dt);
+        let nxft = n.cross(&out.f_t);
+        c.out_f[s] = out.force;
+        c.out_t_lo[s] = nxft * ra + out.m_roll;
+        c.out_t_hi[s] = nxft * rb - out.m_roll;
+    }
+
+    for i in 0..p.n_owned {
+        let mut f = V3::zeros();
+        let mut t = V3::zeros();
+        for k in c.row_start[i] as usize..c.row_start[i + 1] as usize {
+            let s = c.src[k] as usize;
+            if c.active[s] {
+                if c.is_lo(k) {
+                    f += c.out_f[s];
+                    t += c.out_t_lo[s];
+                } else {
+                    f -= c.out_f[s];
+                    t += c.out_t_hi[s];
+                }
+            }
+        }
+        let (ri, mi) = (p.radius[i], p.mass[i]);
+        for k in c.wall_start[i] as usize..c.wall_start[i + 1] as usize {
+            let w = c.wall[k] as usize;
+            let frame = &frames[w];
+            let contact = if frame.active { walls[w].contact(frame, &p.pos[i], ri) } else { None };
+            let Some(wc) = contact else {
+                c.wall_active[k] = false;
+                continue;
+            };
+            if !c.wall_active[k] {
+                c.wall_hist[k] = Default::default();
+                c.wall_active[k] = true;
+            }
+            stats.wall_contacts += 1;
+            let wi = p.omega[i];
+            let v_rot = (wi * ri).cross(&wc.n);
+            let input = ContactInput {
+                n: wc.n,
+                delta_n: wc.delta_n,
+                r_eff: ri,
+                m_eff: mi,
+                v_ij: p.vel[i] - wc.v_wall + v_rot,
+                v_rot,
+                w_rel: wi - wc.w_wall,
+                r_i: ri,
+                m_i: mi,
+                r_j: 0.0,
+                m_j: f64::INFINITY,
+            };
+            let params = table.get(p.material[i], walls[w].material);
+            let out = hertz_mindlin::<R>(params, &input, &mut c.wall_hist[k], dt);
+            f += out.force;
+            t += wc.n.cross(&out.f_t) * ri + out.m_roll;
+        }
+        p.force[i] = f;
+        p.torque[i] = t;
+    }
+    stats
+}

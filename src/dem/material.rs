@@ -1,0 +1,154 @@
+//! Materials and the pair table: every constant of a contact law that depends only on the two
+//! materials is computed once at setup, so the force loop reads one small struct per pair.
+
+/// Which rolling-resistance sub-model a material pair uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RollingLaw {
+    /// No rolling resistance: the force loop for such pairs contains no rolling code.
+    None,
+    /// Constant directional torque (Zhou et al. 1999): M = -mu_r R* |F_n| w_hat.
+    Constant,
+    /// Viscous: the constant torque scaled by the relative rolling speed |V_w|.
+    Viscous,
+    /// Elastic-plastic spring-dashpot (Ai et al. 2011, model C), with torque history.
+    Epsd,
+}
+
+impl RollingLaw {
+    pub const NAMES: &'static [&'static str] = &["none", "constant", "viscous", "epsd"];
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "none" => Some(Self::None),
+            "constant" => Some(Self::Constant),
+            "viscous" => Some(Self::Viscous),
+            "epsd" => Some(Self::Epsd),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Material {
+    pub name: String,
+    pub density: f64,
+    pub youngs_modulus: f64,
+    pub poisson: f64,
+    pub restitution: f64,
+    pub friction: f64,
+    pub rolling_friction: f64,
+}
+
+/// Contact constants of one material pair (physics.md, "Effective properties").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairParams {
+    /// Effective Young's modulus Y*.
+    pub y_eff: f64,
+    /// Effective shear modulus G*.
+    pub g_eff: f64,
+    /// -2 sqrt(5/6) beta (>= 0): eta = damp * sqrt(S m*).
+    pub damp: f64,
+    pub friction: f64,
+    pub rolling_friction: f64,
+    pub rolling: RollingLaw,
+    /// EPSD viscous damping ratio eta_r (Ai et al. recommend 0.3).
+    pub rolling_damping: f64,
+    pub restitution: f64,
+}
+
+/// Harmonic mean 2ab/(a+b), the pair rule for restitution and friction coefficients.
+pub fn harmonic_mean(a: f64, b: f64) -> f64 {
+    if a + b == 0.0 {
+        0.0
+    } else {
+        2.0 * a * b / (a + b)
+    }
+}
+
+/// beta = ln(e)/sqrt(ln(e)^2 + pi^2); e = 0 is its limit, critical damping (beta = -1).
+pub fn damping_beta(e: f64) -> f64 {
+    if e <= 0.0 {
+        return -1.0;
+    }
+    let l = e.ln();
+    l / (l * l + std::f64::consts::PI * std::f64::consts::PI).sqrt()
+}
+
+impl PairParams {
+    pub fn new(a: &Material, b: &Material, rolling: RollingLaw, rolling_damping: f64) -> Self {
+        let y_eff = 1.0
+            / ((1.0 - a.poisson * a.poisson) / a.youngs_modulus
+                + (1.0 - b.poisson * b.poisson) / b.youngs_modulus);
+        let g_eff = 1.0
+            / (2.0 * (2.0 - a.poisson) * (1.0 + a.poisson) / a.youngs_modulus
+                + 2.0 * (2.0 - b.poisson) * (1.0 + b.poisson) / b.youngs_modulus);
+        let restitution = harmonic_mean(a.restitution, b.restitution);
+        let friction = harmonic_mean(a.friction, b.friction);
+        let rolling_friction = harmonic_mean(a.rolling_friction, b.rolling_friction);
+        let rolling = if rolling_friction == 0.0 { RollingLaw::None } else { rolling };
+        PairParams {
+            y_eff,
+            g_eff,
+            damp: -2.0 * (5.0f64 / 6.0).sqrt() * damping_beta(restitution),
+            friction,
+            rolling_friction,
+            rolling,
+            rolling_damping,
+            restitution,
+        }
+    }
+}
+
+/// Square table of pair constants over all materials (particle and wall materials alike).
+#[derive(Clone, Debug)]
+pub struct PairTable {
+    n: usize,
+    params: Vec<PairParams>,
+}
+
+impl PairTable {
+    /// `law(a, b)` gives the rolling law of a material pair (a per-pair override or the default).
+    pub fn new(
+        materials: &[Material],
+        rolling_damping: f64,
+        law: impl Fn(usize, usize) -> RollingLaw,
+    ) -> Self {
+        let n = materials.len();
+        let mut params = Vec::with_capacity(n * n);
+        for a in 0..n {
+            for b in 0..n {
+                params.push(PairParams::new(&materials[a], &materials[b], law(a, b), rolling_damping));
+            }
+        }
+        PairTable { n, params }
+    }
+    #[inline(always)]
+    pub fn get(&self, a: u16, b: u16) -> &PairParams {
+        &self.params[a as usize * self.n + b as usize]
+    }
+    /// The single rolling law every pair uses, if there is one: then the force loop is
+    /// compiled for that law alone.
+    pub fn uniform_law(&self) -> Option<RollingLaw> {
+        let first = self.params.first()?.rolling;
+        self.params.iter().all(|p| p.rolling == first).then_some(first)
+    }
+    pub fn laws(&self) -> Vec<RollingLaw> {
+        let mut v: Vec<RollingLaw> = Vec::new();
+        for p in &self.params {
+            if !v.contains(&p.rolling) {
+                v.push(p.rolling);
+            }
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn beta_limits() {
+        assert_eq!(damping_beta(0.0), -1.0);
+        assert!(damping_beta(1.0).abs() < 1e-15);
+        assert!(damping_beta(0.5) < 0.0);
+    }
+}

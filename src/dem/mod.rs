@@ -1,0 +1,17 @@
+//! Physics only: particles (structure of arrays), materials and the pair table, the contact
+//! law, walls, the integrator, neighbour search with contact history, insertion and the
+//! time-step limits. Nothing here knows about ranks, files or experiments.
+
+pub mod contact;
+pub mod forces;
+pub mod insertion;
+pub mod integrate;
+pub mod material;
+pub mod neighbour;
+pub mod particles;
+pub mod stability;
+pub mod system;
+pub mod walls;
+
+pub use particles::{ParticleState, Particles, V3};
+pub use system::{DemSystem, NumericalError, Physics, Store};

@@ -1,0 +1,396 @@
+//! Neighbour search and contact history: a cell grid plus Verlet lists with a skin.
+//!
+//! Layout, chosen so forces never depend on where particles sit in memory:
+//! - every owned particle has a row of neighbours (owned or ghost) sorted by partner id;
+//! - each pair is computed once per rank, from the row of its lower-id particle, or from the
+//!   owned particle's row when the partner is a ghost (then the other rank computes the same
+//!   pair from identical inputs, in the same orientation: lower id first);
+//! - the pair's result goes to a slot; a particle sums its slots in row order, so its force is
+//!   a sum in partner-id order, whatever the memory order, the rank count or the list length;
+//! - only touching pairs are summed, and a pair that stops touching forgets its history, so
+//!   the physics does not depend on which non-touching pairs the list happens to hold.
+//!
+//! History survives rebuilds and migrations as `HistoryRows`: per owned particle, its active
+//! contacts keyed by partner id (or wall index), exported before a rebuild and merged back in.
+
+use super::contact::History;
+use super::particles::{Particles, V3};
+use super::walls::{Wall, WallFrame};
+
+/// A uniform grid of cubic cells over a box. Positions outside are clamped to the edge cells,
+/// which keeps the search correct (only slower) for a particle that strays.
+#[derive(Clone, Debug)]
+pub struct CellGrid {
+    pub origin: V3,
+    pub size: f64,
+    pub dims: [usize; 3],
+}
+
+impl CellGrid {
+    /// Cells of at least `min_size` covering [lo, hi].
+    pub fn new(lo: V3, hi: V3, min_size: f64) -> Self {
+        let ext = hi - lo;
+        let mut dims = [1usize; 3];
+        for k in 0..3 {
+            dims[k] = ((ext[k] / min_size).floor() as usize).max(1);
+        }
+        // Cubic cells: the size is set by the axis that forces the largest cell.
+        let size = (0..3).map(|k| ext[k] / dims[k] as f64).fold(min_size, f64::max);
+        for k in 0..3 {
+            dims[k] = ((ext[k] / size).ceil() as usize).max(1);
+        }
+        CellGrid { origin: lo, size, dims }
+    }
+    pub fn n_cells(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+    #[inline(always)]
+    pub fn coords(&self, x: &V3) -> [usize; 3] {
+        let mut c = [0usize; 3];
+        for k in 0..3 {
+            let f = ((x[k] - self.origin[k]) / self.size).floor();
+            c[k] = if f <= 0.0 { 0 } else { (f as usize).min(self.dims[k] - 1) };
+        }
+        c
+    }
+    #[inline(always)]
+    pub fn index(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+    #[inline(always)]
+    pub fn cell_of(&self, x: &V3) -> usize {
+        self.index(self.coords(x))
+    }
+}
+
+/// Contact history of owned particles, compact and keyed by identity, so it can follow a
+/// particle through a memory reorder or a migration. Row `i` belongs to owned slot `i`.
+#[derive(Clone, Debug, Default)]
+pub struct HistoryRows {
+    pub start: Vec<u32>,
+    pub partner: Vec<u64>,
+    pub hist: Vec<History>,
+    pub wall_start: Vec<u32>,
+    pub wall: Vec<u16>,
+    pub wall_hist: Vec<History>,
+}
+
+/// One particle's history, detached for migration.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ParticleHistory {
+    pub contacts: Vec<(u64, History)>,
+    pub walls: Vec<(u16, History)>,
+}
+
+impl HistoryRows {
+    pub fn empty(n: usize) -> Self {
+        HistoryRows {
+            start: vec![0; n + 1],
+            wall_start: vec![0; n + 1],
+            ..Default::default()
+        }
+    }
+    pub fn rows(&self) -> usize {
+        self.start.len() - 1
+    }
+    pub fn row(&self, i: usize) -> ParticleHistory {
+        let (a, b) = (self.start[i] as usize, self.start[i + 1] as usize);
+        let (c, d) = (self.wall_start[i] as usize, self.wall_start[i + 1] as usize);
+        ParticleHistory {
+            contacts: (a..b).map(|k| (self.partner[k], self.hist[k])).collect(),
+            walls: (c..d).map(|k| (self.wall[k], self.wall_hist[k])).collect(),
+        }
+    }
+    pub fn push_row(&mut self, h: &ParticleHistory) {
+        for &(p, x) in &h.contacts {
+            self.partner.push(p);
+            self.hist.push(x);
+        }
+        self.start.push(self.partner.len() as u32);
+        for &(w, x) in &h.walls {
+            self.wall.push(w);
+            self.wall_hist.push(x);
+        }
+        self.wall_start.push(self.wall.len() as u32);
+    }
+    /// New row `k` takes old row `perm[k]` (the same permutation as `Particles::permute_owned`).
+    pub fn permute(&self, perm: &[usize]) -> HistoryRows {
+        let mut out = HistoryRows::empty(0);
+        for &k in perm {
+            out.push_row(&self.row(k));
+        }
+        out
+    }
+}
+
+/// Flags of a row entry.
+const IS_LO: u8 = 1; // the row's particle has the lower id of the pair
+const GHOST: u8 = 2; // the partner is a ghost
+
+/// The Verlet lists and per-pair slots of one particle store.
+#[derive(Clone, Debug, Default)]
+pub struct Contacts {
+    /// Row of owned slot i: entries row_start[i]..row_start[i+1], sorted by partner id.
+    pub row_start: Vec<u32>,
+    pub nbr: Vec<u32>,
+    /// Slot of the pair this entry reads.
+    pub src: Vec<u32>,
+    pub flags: Vec<u8>,
+    /// Pairs to compute: (lower-id slot, higher-id slot); slot index = position here.
+    pub pairs: Vec<(u32, u32)>,
+    pub hist: Vec<History>,
+    pub active: Vec<bool>,
+    pub out_f: Vec<V3>,
+    pub out_t_lo: Vec<V3>,
+    pub out_t_hi: Vec<V3>,
+    /// Wall candidates of owned slot i: wall_start[i]..wall_start[i+1], sorted by wall index.
+    pub wall_start: Vec<u32>,
+    pub wall: Vec<u16>,
+    pub wall_hist: Vec<History>,
+    pub wall_active: Vec<bool>,
+    /// Scratch for the build, kept to avoid allocating at every rebuild.
+    cell_start: Vec<u32>,
+    cell_items: Vec<u32>,
+    row_scratch: Vec<(u64, u32)>,
+}
+
+/// Counters of one build, for the work accounting.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BuildStats {
+    pub pair_checks: u64,
+    pub entries: u64,
+}
+
+impl Contacts {
+    /// Builds the lists for all owned particles of `p` (ghosts included as partners), with
+    /// `range(i, j) = r_i + r_j + skin`, and merges `history` (rows aligned with owned slots).
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        &mut self,
+        p: &Particles,
+        grid: &CellGrid,
+        skin: f64,
+        walls: &[Wall],
+        frames: &[WallFrame],
+        history: &HistoryRows,
+    ) -> BuildStats {
+        let n = p.len();
+        let n_owned = p.n_owned;
+        assert_eq!(history.rows(), n_owned, "history rows must match owned particles");
+        let mut stats = BuildStats::default();
+
+        // Bin every particle (owned and ghost) by cell: a counting sort, stable in slot order.
+        let nc = grid.n_cells();
+        self.cell_start.clear();
+        self.cell_start.resize(nc + 1, 0);
+        let cells: Vec<u32> = p.pos.iter().map(|x| grid.cell_of(x) as u32).collect();
+        for &c in &cells {
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..nc {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.cell_items.clear();
+        self.cell_items.resize(n, 0);
+        {
+            let mut fill = self.cell_start.clone();
+            for (i, &c) in cells.iter().enumerate() {
+                self.cell_items[fill[c as usize] as usize] = i as u32;
+                fill[c as usize] += 1;
+            }
+        }
+
+        self.row_start.clear();
+        self.nbr.clear();
+        self.flags.clear();
+        self.row_start.push(0);
+        let [dx, dy, dz] = grid.dims;
+        for i in 0..n_owned {
+            let xi = p.pos[i];
+            let ri = p.radius[i];
+            let idi = p.id[i];
+            let c = grid.coords(&xi);
+            self.row_scratch.clear();
+            for z in c[2].saturating_sub(1)..=(c[2] + 1).min(dz - 1) {
+                for y in c[1].saturating_sub(1)..=(c[1] + 1).min(dy - 1) {
+                    let base = (z * dy + y) * dx;
+                    let x0 = c[0].saturating_sub(1);
+                    let x1 = (c[0] + 1).min(dx - 1);
+                    let a = self.cell_start[base + x0] as usize;
+                    let b = self.cell_start[base + x1 + 1] as usize;
+                    for &j in &self.cell_items[a..b] {
+                        let j = j as usize;
+                        if j == i {
+                            continue;
+                        }
+                        stats.pair_checks += 1;
+                        let reach = ri + p.radius[j] + skin;
+                        if (p.pos[j] - xi).norm_squared() < reach * reach {
+                            self.row_scratch.push((p.id[j], j as u32));
+                        }
+                    }
+                }
+            }
+            self.row_scratch.sort_unstable();
+            for &(idj, j) in &self.row_scratch {
+                debug_assert_ne!(idj, idi, "two particles share id {idi}");
+                let mut f = 0u8;
+                if idi < idj {
+                    f |= IS_LO;
+                }
+                if j as usize >= n_owned {
+                    f |= GHOST;
+                }
+                self.nbr.push(j);
+                self.flags.push(f);
+            }
+            self.row_start.push(self.nbr.len() as u32);
+        }
+        stats.entries = self.nbr.len() as u64;
+
+        // Slots: one per pair this store computes (lower-id owned row, or owned row vs ghost).
+        self.pairs.clear();
+        self.src.clear();
+        self.src.resize(self.nbr.len(), u32::MAX);
+        for i in 0..n_owned {
+            for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
+                let f = self.flags[k];
+                let j = self.nbr[k];
+                if f & GHOST != 0 || f & IS_LO != 0 {
+                    self.src[k] = self.pairs.len() as u32;
+                    if f & IS_LO != 0 {
+                        self.pairs.push((i as u32, j));
+                    } else {
+                        self.pairs.push((j, i as u32));
+                    }
+                }
+            }
+        }
+        // Entries of the higher-id side of owned-owned pairs read the lower side's slot.
+        for i in 0..n_owned {
+            for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
+                if self.src[k] == u32::MAX {
+                    let j = self.nbr[k] as usize;
+                    let row = &self.nbr[self.row_start[j] as usize..self.row_start[j + 1] as usize];
+                    // Rows are sorted by partner id; find i in j's row by id.
+                    let idi = p.id[i];
+                    let pos = row
+                        .binary_search_by(|&m| p.id[m as usize].cmp(&idi))
+                        .expect("neighbour lists are symmetric");
+                    self.src[k] = self.src[self.row_start[j] as usize + pos];
+                }
+            }
+        }
+
+        let np = self.pairs.len();
+        self.hist.clear();
+        self.hist.resize(np, History::default());
+        self.active.clear();
+        self.active.resize(np, false);
+        self.out_f.resize(np, V3::zeros());
+        self.out_t_lo.resize(np, V3::zeros());
+        self.out_t_hi.resize(np, V3::zeros());
+
+        // Merge the carried history into the computing slots (both sorted by partner id).
+        for i in 0..n_owned {
+            let (ha, hb) = (history.start[i] as usize, history.start[i + 1] as usize);
+            if ha == hb {
+                continue;
+            }
+            let mut h = ha;
+            for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
+                let pid = p.id[self.nbr[k] as usize];
+                while h < hb && history.partner[h] < pid {
+                    h += 1;
+                }
+                if h == hb {
+                    break;
+                }
+                if history.partner[h] == pid {
+                    let s = self.src[k] as usize;
+                    let computes = self.flags[k] & (IS_LO | GHOST) != 0;
+                    if computes {
+                        self.hist[s] = history.hist[h];
+                        self.active[s] = true;
+                    }
+                }
+            }
+        }
+
+        // Wall candidates.
+        self.wall_start.clear();
+        self.wall.clear();
+        self.wall_hist.clear();
+        self.wall_active.clear();
+        self.wall_start.push(0);
+        for i in 0..n_owned {
+            let (ha, hb) = (history.wall_start[i] as usize, history.wall_start[i + 1] as usize);
+            let mut h = ha;
+            for (w, wall) in walls.iter().enumerate() {
+                if wall.gap(&frames[w], &p.pos[i], p.radius[i]) < skin {
+                    let w = w as u16;
+                    while h < hb && history.wall[h] < w {
+                        h += 1;
+                    }
+                    let carried = h < hb && history.wall[h] == w;
+                    self.wall.push(w);
+                    self.wall_hist.push(if carried { history.wall_hist[h] } else { History::default() });
+                    self.wall_active.push(carried);
+                }
+            }
+            self.wall_start.push(self.wall.len() as u32);
+        }
+        stats
+    }
+
+    /// The active contacts of every owned particle, keyed by partner id / wall index.
+    pub fn export_history(&self, p: &Particles) -> HistoryRows {
+        let mut out = HistoryRows::empty(0);
+        if self.row_start.len() != p.n_owned + 1 {
+            // No lists built yet (or the store changed since): nothing is in contact.
+            return HistoryRows::empty(p.n_owned);
+        }
+        for i in 0..p.n_owned {
+            for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
+                let s = self.src[k] as usize;
+                if self.active[s] {
+                    out.partner.push(p.id[self.nbr[k] as usize]);
+                    out.hist.push(self.hist[s]);
+                }
+            }
+            out.start.push(out.partner.len() as u32);
+            for k in self.wall_start[i] as usize..self.wall_start[i + 1] as usize {
+                if self.wall_active[k] {
+                    out.wall.push(self.wall[k]);
+                    out.wall_hist.push(self.wall_hist[k]);
+                }
+            }
+            out.wall_start.push(out.wall.len() as u32);
+        }
+        out
+    }
+
+    /// Bytes held by the lists and slots.
+    pub fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.row_start.capacity() * 4
+            + self.nbr.capacity() * 4
+            + self.src.capacity() * 4
+            + self.flags.capacity()
+            + self.pairs.capacity() * 8
+            + self.hist.capacity() * size_of::<History>()
+            + self.active.capacity()
+            + (self.out_f.capacity() + self.out_t_lo.capacity() + self.out_t_hi.capacity())
+                * size_of::<V3>()
+            + self.wall_start.capacity() * 4
+            + self.wall.capacity() * 2
+            + self.wall_hist.capacity() * size_of::<History>()
+            + self.wall_active.capacity()
+            + self.cell_start.capacity() * 4
+            + self.cell_items.capacity() * 4
+    }
+
+    pub fn is_lo(&self, k: usize) -> bool {
+        self.flags[k] & IS_LO != 0
+    }
+}

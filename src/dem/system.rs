@@ -1,0 +1,259 @@
+//! One particle store and the stages of a time step, plus `DemSystem`, the single-domain
+//! engine built from them. The stages are separate functions so that the domain layer can run
+//! them on R subdomains with its exchanges in between, reusing every line of the physics.
+//!
+//! A step (LAMMPS-style named stages):
+//! ```text
+//! kick(dt/2) ; drift(dt) ; t += dt
+//! [exchange ghosts | migrate + rebuild when max displacement > skin/2]
+//! forces ; kick(dt/2) ; check (NaN, runaway speed)
+//! ```
+
+use super::contact::{ConstantRolling, DynRolling, EpsdRolling, NoRolling, ViscousRolling};
+use super::forces::{self, ForceStats};
+use super::integrate;
+use super::material::{PairTable, RollingLaw};
+use super::neighbour::{BuildStats, CellGrid, Contacts, HistoryRows};
+use super::particles::{ParticleState, Particles, V3};
+use super::walls::{Wall, WallFrame};
+use std::fmt;
+
+/// Everything about a scene's physics that does not change during a run.
+#[derive(Clone, Debug)]
+pub struct Physics {
+    pub dt: f64,
+    pub gravity: V3,
+    pub skin: f64,
+    pub table: PairTable,
+    pub walls: Vec<Wall>,
+    /// Speed above which the run is declared to have blown up.
+    pub max_speed: f64,
+    /// Box over which the neighbour grid is laid.
+    pub bounds: (V3, V3),
+    /// Largest particle radius the scene can contain (sets the neighbour cell size).
+    pub max_radius: f64,
+}
+
+impl Physics {
+    pub fn neighbour_grid(&self) -> CellGrid {
+        CellGrid::new(self.bounds.0, self.bounds.1, 2.0 * self.max_radius + self.skin)
+    }
+    pub fn frames(&self, t: f64) -> Vec<WallFrame> {
+        self.walls.iter().map(|w| w.frame(t)).collect()
+    }
+    /// The largest distance any wall surface can move per step (the rebuild criterion counts
+    /// it like a particle displacement).
+    pub fn wall_step_travel(&self) -> f64 {
+        let ext = (self.bounds.1 - self.bounds.0).norm();
+        self.walls.iter().map(|w| w.max_surface_speed(ext)).fold(0.0, f64::max) * self.dt
+    }
+}
+
+/// Numerical trouble, reported with the step and the particles involved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NumericalError {
+    pub step: u64,
+    pub time: f64,
+    pub kind: TroubleKind,
+    /// Ids of the offending particles (at most 16).
+    pub particles: Vec<u64>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum TroubleKind {
+    NotFinite,
+    Runaway { speed: f64, limit: f64 },
+}
+
+impl fmt::Display for NumericalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.kind {
+            TroubleKind::NotFinite => write!(f, "NaN or infinite state")?,
+            TroubleKind::Runaway { speed, limit } => write!(
+                f,
+                "runaway speed {speed:.3e} m/s (limit {limit:.3e} m/s; kinetic energy exploding, \
+                 time step too large for the stiffness?)"
+            )?,
+        }
+        write!(f, " at step {} (t = {:.6e} s), particle ids {:?}", self.step, self.time, self.particles)
+    }
+}
+
+impl std::error::Error for NumericalError {}
+
+/// Particles and their contact lists: one subdomain's worth of state.
+#[derive(Clone, Debug, Default)]
+pub struct Store {
+    pub p: Particles,
+    pub contacts: Contacts,
+}
+
+impl Store {
+    pub fn kick(&mut self, phys: &Physics) -> f64 {
+        integrate::kick(&mut self.p, phys.gravity, 0.5 * phys.dt)
+    }
+    pub fn drift(&mut self, phys: &Physics) -> f64 {
+        integrate::drift(&mut self.p, phys.dt)
+    }
+
+    /// Reorders owned particles by neighbour cell (stable, so the order is a pure function of
+    /// the state) and carries their history along; ghosts must be absent.
+    pub fn sort_owned(&mut self, grid: &CellGrid, history: HistoryRows) -> HistoryRows {
+        let n = self.p.n_owned;
+        let cells: Vec<usize> = self.p.pos[..n].iter().map(|x| grid.cell_of(x)).collect();
+        let mut perm: Vec<usize> = (0..n).collect();
+        perm.sort_by_key(|&i| cells[i]);
+        self.p.permute_owned(&perm);
+        history.permute(&perm)
+    }
+
+    /// Builds the neighbour lists against owned and ghost particles and resets the
+    /// displacement reference.
+    pub fn build(&mut self, phys: &Physics, grid: &CellGrid, frames: &[WallFrame], history: &HistoryRows) -> BuildStats {
+        let st = self.contacts.build(&self.p, grid, phys.skin, &phys.walls, frames, history);
+        for i in 0..self.p.len() {
+            self.p.ref_pos[i] = self.p.pos[i];
+        }
+        st
+    }
+
+    pub fn forces(&mut self, phys: &Physics, frames: &[WallFrame]) -> ForceStats {
+        let (c, p, t, w, dt) = (&mut self.contacts, &mut self.p, &phys.table, &phys.walls[..], phys.dt);
+        match t.uniform_law() {
+            Some(RollingLaw::None) => forces::compute::<NoRolling>(c, p, t, w, frames, dt),
+            Some(RollingLaw::Constant) => forces::compute::<ConstantRolling>(c, p, t, w, frames, dt),
+            Some(RollingLaw::Viscous) => forces::compute::<ViscousRolling>(c, p, t, w, frames, dt),
+            Some(RollingLaw::Epsd) => forces::compute::<EpsdRolling>(c, p, t, w, frames, dt),
+            None => forces::compute::<DynRolling>(c, p, t, w, frames, dt),
+        }
+    }
+
+    /// Finds the owned particles behind a failed check.
+    pub fn trouble(&self, step: u64, time: f64, vmax2: f64, limit: f64) -> NumericalError {
+        let p = &self.p;
+        let finite = |i: usize| {
+            p.pos[i].iter().chain(p.vel[i].iter()).chain(p.omega[i].iter()).all(|x| x.is_finite())
+        };
+        let nan: Vec<u64> = (0..p.n_owned).filter(|&i| !finite(i)).map(|i| p.id[i]).take(16).collect();
+        if vmax2.is_nan() || !nan.is_empty() {
+            return NumericalError { step, time, kind: TroubleKind::NotFinite, particles: nan };
+        }
+        let mut fast: Vec<(f64, u64)> = (0..p.n_owned)
+            .map(|i| (p.vel[i].norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i], p.id[i]))
+            .filter(|&(v2, _)| v2 > limit * limit)
+            .collect();
+        fast.sort_by(|a, b| b.0.total_cmp(&a.0));
+        NumericalError {
+            step,
+            time,
+            kind: TroubleKind::Runaway { speed: vmax2.sqrt(), limit },
+            particles: fast.iter().map(|x| x.1).take(16).collect(),
+        }
+    }
+}
+
+/// Per-step counters of the engine.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepInfo {
+    pub rebuilt: bool,
+    pub forces: ForceStats,
+    pub build: BuildStats,
+}
+
+/// The single-domain engine: one store holding every particle.
+#[derive(Clone, Debug)]
+pub struct DemSystem {
+    pub phys: Physics,
+    pub store: Store,
+    pub grid: CellGrid,
+    pub time: f64,
+    pub step: u64,
+    pub rebuilds: u64,
+    frames: Vec<WallFrame>,
+    wall_travel: f64,
+    dirty: bool,
+}
+
+impl DemSystem {
+    pub fn new(phys: Physics) -> Self {
+        let grid = phys.neighbour_grid();
+        let frames = phys.frames(0.0);
+        DemSystem {
+            phys,
+            store: Store::default(),
+            grid,
+            time: 0.0,
+            step: 0,
+            rebuilds: 0,
+            frames,
+            wall_travel: 0.0,
+            dirty: true,
+        }
+    }
+
+    pub fn particles(&self) -> &Particles {
+        &self.store.p
+    }
+
+    /// Adds particles (insertion); the lists are rebuilt before the next force evaluation.
+    pub fn insert(&mut self, states: &[ParticleState]) {
+        let mut hist = self.store.contacts.export_history(&self.store.p);
+        for s in states {
+            self.store.p.push_owned(s);
+            hist.push_row(&Default::default());
+        }
+        self.rebuild(hist);
+    }
+
+    fn rebuild(&mut self, hist: HistoryRows) -> BuildStats {
+        let hist = self.store.sort_owned(&self.grid, hist);
+        self.rebuilds += 1;
+        self.wall_travel = 0.0;
+        self.dirty = false;
+        self.store.build(&self.phys, &self.grid, &self.frames, &hist)
+    }
+
+    /// Computes the forces of the current state (needed once before the first step).
+    pub fn prime(&mut self) -> ForceStats {
+        if self.dirty {
+            let hist = self.store.contacts.export_history(&self.store.p);
+            self.rebuild(hist);
+        }
+        self.frames = self.phys.frames(self.time);
+        self.store.forces(&self.phys, &self.frames)
+    }
+
+    pub fn step(&mut self) -> Result<StepInfo, NumericalError> {
+        let phys = &self.phys;
+        self.store.kick(phys);
+        let d2 = self.store.drift(phys);
+        self.step += 1;
+        self.time = self.step as f64 * phys.dt;
+        self.frames = phys.frames(self.time);
+        self.wall_travel += phys.wall_step_travel();
+        let mut info = StepInfo::default();
+        if self.dirty || d2.sqrt() + self.wall_travel > 0.5 * phys.skin {
+            let hist = self.store.contacts.export_history(&self.store.p);
+            info.build = self.rebuild(hist);
+            info.rebuilt = true;
+        }
+        info.forces = self.store.forces(&self.phys, &self.frames);
+        let vmax2 = self.store.kick(&self.phys);
+        let limit = self.phys.max_speed;
+        if !(vmax2 <= limit * limit) {
+            return Err(self.store.trouble(self.step, self.time, vmax2, limit));
+        }
+        Ok(info)
+    }
+
+    pub fn kinetic_energy(&self) -> f64 {
+        kinetic_energy(&self.store.p)
+    }
+}
+
+/// Translational plus rotational kinetic energy of the owned particles.
+pub fn kinetic_energy(p: &Particles) -> f64 {
+    (0..p.n_owned)
+        .map(|i| 0.5 * p.mass[i] * p.vel[i].norm_squared() + 0.5 * p.inertia(i) * p.omega[i].norm_squared())
+        .sum()
+}

@@ -1,0 +1,3 @@
+//! Output: VTK files for ParaView (and, with the runner, the Parquet tables and reports).
+
+pub mod vtk;
