@@ -6,9 +6,9 @@ use crate::dem::neighbour::CellGrid;
 use crate::dem::{Particles, V3};
 
 /// Distance from the walls (and from the bed surface) excluded from the core, in diameters.
-pub const CORE_MARGIN_DIAMETERS: f64 = 3.0;
+pub const CORE_MARGIN_DIAMETERS: f64 = 2.0;
 /// Sampling points per diameter along each axis.
-pub const SAMPLES_PER_DIAMETER: f64 = 8.0;
+pub const SAMPLES_PER_DIAMETER: f64 = 6.0;
 
 pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
     let mut m = Metrics::new();
@@ -17,10 +17,19 @@ pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
         return m;
     }
     let d = max_diameter(p);
-    // The bed top: the 99th percentile of particle tops (robust to a few bouncing particles).
-    let mut tops: Vec<f64> = (0..n).map(|i| p.pos[i].z + p.radius[i]).collect();
-    tops.sort_by(f64::total_cmp);
-    let top = tops[((n as f64 * 0.99) as usize).min(n - 1)];
+    // The bed top: the first slab (one diameter thick, from the floor up) whose solid
+    // fraction falls below half of the densest slab's. Particles still raining down above a
+    // settled bed are not counted as bed.
+    let z0 = bounds.0.z;
+    let nslab = (((bounds.1.z - z0) / d).ceil() as usize).max(1);
+    let mut slab = vec![0.0f64; nslab];
+    for i in 0..n {
+        let k = (((p.pos[i].z - z0) / d).floor().max(0.0) as usize).min(nslab - 1);
+        slab[k] += 4.0 / 3.0 * std::f64::consts::PI * p.radius[i].powi(3);
+    }
+    let densest = slab.iter().copied().fold(0.0, f64::max);
+    let top_slab = slab.iter().position(|&v| v < 0.5 * densest).unwrap_or(nslab);
+    let top = z0 + top_slab as f64 * d;
     let margin = CORE_MARGIN_DIAMETERS * d;
     let lo = V3::new(bounds.0.x + margin, bounds.0.y + margin, bounds.0.z + margin);
     let hi = V3::new(bounds.1.x - margin, bounds.1.y - margin, top - margin);
