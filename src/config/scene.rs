@@ -2,7 +2,9 @@
 //! output cadence. `RawScene` mirrors the TOML; `Scene` is the validated, resolved form.
 
 use super::{from_value, overrides, ConfigError};
+use crate::balance::{Scheme, WeightModel, Weights};
 use crate::dem::insertion::InsertionPlan;
+use crate::dem::neighbour::CellGrid;
 use crate::dem::material::{Material, PairTable, RollingLaw};
 use crate::dem::particles::{ParticleState, V3};
 use crate::dem::stability::{hertz_duration, rayleigh_time, StepLimits};
@@ -43,6 +45,8 @@ pub struct RawScene {
     pub output: RawOutput,
     #[serde(default)]
     pub safety: RawSafety,
+    #[serde(default)]
+    pub balance: RawBalance,
 }
 
 #[derive(Deserialize, Debug, Clone)]
@@ -182,6 +186,118 @@ pub struct RawSafety {
     pub max_speed: Option<f64>,
 }
 
+/// `[balance]`: ranks, decomposition and load balancing. Every key is optional; the defaults
+/// are one rank and no balancing.
+#[derive(Deserialize, Debug, Clone, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawBalance {
+    /// Rank count R (virtual ranks in process); default 1.
+    pub ranks: Option<i64>,
+    /// Partitioner registry name (partitioners::NAMES); default "sfc-morton".
+    pub partitioner: Option<String>,
+    /// Edge of the background grid's cells in metres, at least the neighbour cutoff
+    /// 2 r_max + skin; default: the neighbour grid's cell.
+    pub cell_size: Option<f64>,
+    /// Cell weight model: "linear" (alpha n + beta) or "quadratic" (alpha n^2 + beta).
+    pub weight: Option<String>,
+    pub alpha: Option<f64>,
+    pub beta: Option<f64>,
+    /// "none", "once", "frequent" or "dynamic".
+    pub scheme: Option<String>,
+    /// Simulated time of the single rebalance (scheme once).
+    pub at: Option<f64>,
+    /// Simulated seconds between rebalances (frequent) or between checks (dynamic).
+    pub every: Option<f64>,
+    /// Dynamic threshold epsilon: rebalance when L_max - L_min > epsilon L_avg.
+    pub threshold: Option<f64>,
+}
+
+/// The resolved `[balance]` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Balance {
+    pub ranks: usize,
+    pub partitioner: String,
+    pub cell_size: f64,
+    pub weights: Weights,
+    pub scheme: Scheme,
+}
+
+/// Defaults of `[balance]`. The partitioner is the Morton curve because p4est, which Lethe
+/// (the paper's code) balances with, orders its octree along it. alpha/beta = 50 is the
+/// paper's best linear weight (figure 3: global minimum at alpha/beta = 50); the threshold 0.8
+/// is the value the paper uses for every dynamic run.
+pub const DEFAULT_PARTITIONER: &str = "sfc-morton";
+pub const DEFAULT_ALPHA: f64 = 50.0;
+pub const DEFAULT_BETA: f64 = 1.0;
+pub const DEFAULT_THRESHOLD: f64 = 0.8;
+
+fn resolve_balance(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Balance, ConfigError> {
+    let ranks = raw.ranks.unwrap_or(1);
+    if ranks < 1 {
+        return Err(c.err("balance.ranks", format!("= {ranks}: must be at least 1")));
+    }
+    let ranks = ranks as usize;
+    let partitioner = raw.partitioner.clone().unwrap_or_else(|| DEFAULT_PARTITIONER.to_string());
+    if let Err(e) = partitioners::by_name(&partitioner) {
+        return Err(c.err("balance.partitioner", e.to_string()));
+    }
+    let cutoff = 2.0 * phys.max_radius + phys.skin;
+    let cell_size = match raw.cell_size {
+        None => phys.neighbour_grid().size,
+        Some(v) => {
+            c.positive("balance.cell_size", v)?;
+            if v < cutoff {
+                return Err(c.err(
+                    "balance.cell_size",
+                    format!("= {v}: must be at least the neighbour cutoff 2 r_max + skin = {cutoff:e} m (the ghost layer is one cell)"),
+                ));
+            }
+            v
+        }
+    };
+    let cells = CellGrid::new(phys.bounds.0, phys.bounds.1, cell_size).n_cells();
+    if ranks > cells {
+        return Err(c.err("balance.ranks", format!("= {ranks}: more ranks than background cells ({cells})")));
+    }
+    let model = match raw.weight.as_deref().unwrap_or("linear") {
+        w => WeightModel::parse(w).ok_or_else(|| {
+            c.err("balance.weight", format!("unknown weight model \"{w}\"; allowed: {}", WeightModel::NAMES.join(", ")))
+        })?,
+    };
+    let alpha = raw.alpha.unwrap_or(DEFAULT_ALPHA);
+    let beta = raw.beta.unwrap_or(DEFAULT_BETA);
+    c.non_negative("balance.alpha", alpha)?;
+    c.non_negative("balance.beta", beta)?;
+    if alpha + beta <= 0.0 {
+        return Err(c.err("balance.alpha", "alpha and beta are both 0: every cell would weigh nothing"));
+    }
+    // Keys a scheme does not use are accepted and ignored, so an experiment matrix can vary
+    // `scheme` over a scene that sets `every`, `at` and `threshold` once.
+    let scheme = match raw.scheme.as_deref().unwrap_or("none") {
+        "none" => Scheme::None,
+        "once" => {
+            let at = raw.at.ok_or_else(|| c.err("balance.at", "scheme \"once\" needs `at` (simulated seconds)"))?;
+            c.non_negative("balance.at", at)?;
+            Scheme::Once { at }
+        }
+        s @ ("frequent" | "dynamic") => {
+            let every = raw.every.ok_or_else(|| c.err("balance.every", format!("scheme \"{s}\" needs `every` (simulated seconds)")))?;
+            c.positive("balance.every", every)?;
+            if s == "frequent" {
+                Scheme::Frequent { every }
+            } else {
+                let threshold = raw.threshold.unwrap_or(DEFAULT_THRESHOLD);
+                c.non_negative("balance.threshold", threshold)?;
+                Scheme::Dynamic { every, threshold }
+            }
+        }
+        other => {
+            return Err(c.err("balance.scheme", format!("unknown scheme \"{other}\"; allowed: {}", Scheme::NAMES.join(", "))))
+        }
+    };
+    Ok(Balance { ranks, partitioner, cell_size, weights: Weights { model, alpha, beta }, scheme })
+}
+
 /// The scene metrics family.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CaseKind {
@@ -211,6 +327,7 @@ pub struct Scene {
     pub seed: u64,
     pub output: Output,
     pub limits: StepLimits,
+    pub balance: Balance,
     /// The resolved TOML document (after overrides), for provenance.
     pub doc: toml::Value,
 }
@@ -528,20 +645,18 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     let vtu_every = raw.output.vtu_every.unwrap_or(every);
     c.positive("output.vtu_every", vtu_every)?;
 
+    // Energy bound: every particle moving at twice the fastest expected speed (four times the
+    // energy the scene can supply); more means the integration created energy.
+    let energy_per_mass = 0.5 * (2.0 * v_expected).powi(2);
+    let phys = Physics { dt: raw.dt, gravity, skin, table, walls, max_speed, energy_per_mass, bounds: (lo, hi), max_radius: r_max };
+    let balance = resolve_balance(&c, &raw.balance, &phys)?;
+
     Ok(Scene {
         file: file.to_string(),
         name: raw.name.clone(),
         case,
-        phys: Physics {
-            dt: raw.dt,
-            gravity,
-            skin,
-            table,
-            walls,
-            max_speed,
-            bounds: (lo, hi),
-            max_radius: r_max,
-        },
+        phys,
+        balance,
         materials,
         particles,
         insertion,

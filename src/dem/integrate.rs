@@ -1,38 +1,66 @@
 //! Velocity Verlet with proper half steps (physics.md):
 //! v(n+1/2) = v(n) + a(n) dt/2; x(n+1) = x(n) + v(n+1/2) dt; forces at x(n+1);
 //! v(n+1) = v(n+1/2) + a(n+1) dt/2; the same for spins with torque / (2/5 m R^2).
-//! The loops also return what the step's checks need, so checking costs no extra pass.
+//!
+//! The update loops carry no reduction, so they stay simple streams; the checks (largest
+//! speed, largest displacement) are separate passes with four independent accumulators,
+//! which keeps a max-reduction's latency chain off the critical path.
 
 use super::particles::{Particles, V3};
 
-/// Half kick of owned particles; returns the largest squared speed (NaN if any is NaN).
-pub fn kick(p: &mut Particles, gravity: V3, half_dt: f64) -> f64 {
-    let mut vmax2 = 0.0f64;
+/// Half kick of owned particles, without checks (the first half of a step).
+pub fn kick(p: &mut Particles, gravity: V3, half_dt: f64) {
+    let n = p.n_owned;
+    for ((v, f), im) in p.vel[..n].iter_mut().zip(&p.force[..n]).zip(&p.inv_mass[..n]) {
+        *v += (f * *im + gravity) * half_dt;
+    }
+    for ((w, t), ii) in p.omega[..n].iter_mut().zip(&p.torque[..n]).zip(&p.inv_inertia[..n]) {
+        *w += t * (*ii * half_dt);
+    }
+}
+
+/// What the checked kick measured.
+#[derive(Clone, Copy, Debug)]
+pub struct KickCheck {
+    /// Largest squared surface speed |v|^2 + |w R|^2 (NaN if any state is NaN).
+    pub vmax2: f64,
+    /// Kinetic energy (translational + rotational) and mass of the owned particles.
+    pub kinetic: f64,
+    pub mass: f64,
+}
+
+/// Half kick, then the figures of the blow-up checks.
+pub fn kick_checked(p: &mut Particles, gravity: V3, half_dt: f64) -> KickCheck {
+    kick(p, gravity, half_dt);
+    let n = p.n_owned;
+    let mut m = [0.0f64; 4];
     let mut bad = false;
-    for i in 0..p.n_owned {
-        let inv_m = 1.0 / p.mass[i];
-        let v = p.vel[i] + (p.force[i] * inv_m + gravity) * half_dt;
-        p.vel[i] = v;
-        let inv_i = 1.0 / p.inertia(i);
-        p.omega[i] += p.torque[i] * (inv_i * half_dt);
-        let v2 = v.norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i];
-        // `!(v2 <= ..)` is true for NaN as well.
-        bad |= !(v2 <= f64::MAX);
-        vmax2 = vmax2.max(v2);
+    let (mut ke, mut mass) = (0.0, 0.0);
+    for (k, (((v, w), r), pm)) in p.vel[..n].iter().zip(&p.omega[..n]).zip(&p.radius[..n]).zip(&p.mass[..n]).enumerate() {
+        let (v2, w2) = (v.norm_squared(), w.norm_squared() * r * r);
+        let s2 = v2 + w2;
+        // NaN compares false both ways: caught by the flag, not the max.
+        bad |= s2.is_nan();
+        let l = k & 3;
+        m[l] = if s2 > m[l] { s2 } else { m[l] };
+        ke += pm * (v2 + 0.4 * w2);
+        mass += pm;
     }
-    if bad {
-        f64::NAN
-    } else {
-        vmax2
-    }
+    let vmax2 = if bad { f64::NAN } else { m[0].max(m[1]).max(m[2].max(m[3])) };
+    KickCheck { vmax2, kinetic: 0.5 * ke, mass }
 }
 
 /// Moves owned particles; returns the largest squared displacement since the last build.
 pub fn drift(p: &mut Particles, dt: f64) -> f64 {
-    let mut dmax2 = 0.0f64;
-    for i in 0..p.n_owned {
-        p.pos[i] += p.vel[i] * dt;
-        dmax2 = dmax2.max((p.pos[i] - p.ref_pos[i]).norm_squared());
+    let n = p.n_owned;
+    for (x, v) in p.pos[..n].iter_mut().zip(&p.vel[..n]) {
+        *x += v * dt;
     }
-    dmax2
+    let mut m = [0.0f64; 4];
+    for (k, (x, r)) in p.pos[..n].iter().zip(&p.ref_pos[..n]).enumerate() {
+        let d2 = (x - r).norm_squared();
+        let l = k & 3;
+        m[l] = if d2 > m[l] { d2 } else { m[l] };
+    }
+    m[0].max(m[1]).max(m[2].max(m[3]))
 }

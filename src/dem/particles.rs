@@ -8,7 +8,8 @@
 //! - ghosts carry: id, pos, vel, omega, radius, mass, material;
 //! - summed back from ghosts: nothing. A contact that crosses ranks is computed on both sides
 //!   from identical inputs, so each rank owns the force on its own particle (no reverse comm).
-//! - local only: force, torque, ref_pos (position at the last neighbour build).
+//! - local only: force, torque, ref_pos (position at the last neighbour build), and
+//!   inv_mass / inv_inertia (derived from mass and radius wherever the particle lands).
 
 use nalgebra::Vector3;
 
@@ -27,6 +28,9 @@ pub struct Particles {
     pub mass: Vec<f64>,
     pub material: Vec<u16>,
     pub ref_pos: Vec<V3>,
+    /// 1/m and 1/I, derived at insertion so the integrator multiplies instead of dividing.
+    pub inv_mass: Vec<f64>,
+    pub inv_inertia: Vec<f64>,
 }
 
 /// One particle's state, for insertion, migration and tests.
@@ -76,6 +80,8 @@ impl Particles {
         self.mass.push(p.mass);
         self.material.push(p.material);
         self.ref_pos.push(p.pos);
+        self.inv_mass.push(1.0 / p.mass);
+        self.inv_inertia.push(1.0 / (0.4 * p.mass * p.radius * p.radius));
     }
 
     pub fn state(&self, i: usize) -> ParticleState {
@@ -109,6 +115,8 @@ impl Particles {
         self.mass.truncate(n);
         self.material.truncate(n);
         self.ref_pos.truncate(n);
+        self.inv_mass.truncate(n);
+        self.inv_inertia.truncate(n);
     }
 
     /// Reorders the owned particles: new slot `k` takes old slot `perm[k]`. Ghosts must be absent.
@@ -128,6 +136,8 @@ impl Particles {
         apply(&mut self.mass, perm);
         apply(&mut self.material, perm);
         apply(&mut self.ref_pos, perm);
+        apply(&mut self.inv_mass, perm);
+        apply(&mut self.inv_inertia, perm);
         self.n_owned = perm.len();
     }
 
@@ -159,7 +169,11 @@ impl Particles {
                 + self.torque.capacity()
                 + self.ref_pos.capacity())
                 * size_of::<V3>()
-            + (self.radius.capacity() + self.mass.capacity()) * size_of::<f64>()
+            + (self.radius.capacity()
+                + self.mass.capacity()
+                + self.inv_mass.capacity()
+                + self.inv_inertia.capacity())
+                * size_of::<f64>()
             + self.material.capacity() * size_of::<u16>()
     }
 }

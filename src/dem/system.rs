@@ -28,6 +28,10 @@ pub struct Physics {
     pub walls: Vec<Wall>,
     /// Speed above which the run is declared to have blown up.
     pub max_speed: f64,
+    /// Kinetic energy bound, per unit mass: a store whose kinetic energy exceeds
+    /// `energy_per_mass * (its mass)` has created energy (time step too large for the
+    /// stiffness) even if no single particle is fast yet.
+    pub energy_per_mass: f64,
     /// Box over which the neighbour grid is laid.
     pub bounds: (V3, V3),
     /// Largest particle radius the scene can contain (sets the neighbour cell size).
@@ -63,6 +67,8 @@ pub struct NumericalError {
 pub enum TroubleKind {
     NotFinite,
     Runaway { speed: f64, limit: f64 },
+    /// Kinetic energy over its bound (J): energy created by the integration.
+    Energy { kinetic: f64, bound: f64 },
 }
 
 impl fmt::Display for NumericalError {
@@ -73,6 +79,11 @@ impl fmt::Display for NumericalError {
                 f,
                 "runaway speed {speed:.3e} m/s (limit {limit:.3e} m/s; kinetic energy exploding, \
                  time step too large for the stiffness?)"
+            )?,
+            TroubleKind::Energy { kinetic, bound } => write!(
+                f,
+                "kinetic energy {kinetic:.3e} J over its bound {bound:.3e} J (energy created by the \
+                 integration: time step too large for the stiffness?)"
             )?,
         }
         write!(f, " at step {} (t = {:.6e} s), particle ids {:?}", self.step, self.time, self.particles)
@@ -89,8 +100,20 @@ pub struct Store {
 }
 
 impl Store {
-    pub fn kick(&mut self, phys: &Physics) -> f64 {
+    /// First half kick of a step (no check needed: the state was checked a step ago).
+    pub fn half_kick(&mut self, phys: &Physics) {
         integrate::kick(&mut self.p, phys.gravity, 0.5 * phys.dt)
+    }
+    /// Second half kick; returns the value the blow-up check compares with `max_speed^2`: the
+    /// largest squared speed, NaN if any state is NaN, or +inf when the store's kinetic energy
+    /// is over its bound (`trouble` then tells which).
+    pub fn kick(&mut self, phys: &Physics) -> f64 {
+        let k = integrate::kick_checked(&mut self.p, phys.gravity, 0.5 * phys.dt);
+        if k.kinetic > phys.energy_per_mass * k.mass {
+            f64::INFINITY
+        } else {
+            k.vmax2
+        }
     }
     pub fn drift(&mut self, phys: &Physics) -> f64 {
         integrate::drift(&mut self.p, phys.dt)
@@ -129,7 +152,7 @@ impl Store {
     }
 
     /// Finds the owned particles behind a failed check.
-    pub fn trouble(&self, step: u64, time: f64, vmax2: f64, limit: f64) -> NumericalError {
+    pub fn trouble(&self, step: u64, time: f64, vmax2: f64, limit: f64, energy_bound: f64) -> NumericalError {
         let p = &self.p;
         let finite = |i: usize| {
             p.pos[i].iter().chain(p.vel[i].iter()).chain(p.omega[i].iter()).all(|x| x.is_finite())
@@ -138,15 +161,28 @@ impl Store {
         if vmax2.is_nan() || !nan.is_empty() {
             return NumericalError { step, time, kind: TroubleKind::NotFinite, particles: nan };
         }
-        let mut fast: Vec<(f64, u64)> = (0..p.n_owned)
-            .map(|i| (p.vel[i].norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i], p.id[i]))
-            .filter(|&(v2, _)| v2 > limit * limit)
-            .collect();
+        let speed2 = |i: usize| p.vel[i].norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i];
+        let mut fast: Vec<(f64, u64)> =
+            (0..p.n_owned).map(|i| (speed2(i), p.id[i])).filter(|&(v2, _)| v2 > limit * limit).collect();
         fast.sort_by(|a, b| b.0.total_cmp(&a.0));
+        if fast.is_empty() {
+            // No single particle is over the speed limit: the energy bound tripped. Name the
+            // particles carrying the most kinetic energy.
+            let ke = kinetic_energy(p);
+            let mass: f64 = p.mass[..p.n_owned].iter().sum();
+            let mut by_energy: Vec<(f64, u64)> = (0..p.n_owned).map(|i| (p.mass[i] * speed2(i), p.id[i])).collect();
+            by_energy.sort_by(|a, b| b.0.total_cmp(&a.0));
+            return NumericalError {
+                step,
+                time,
+                kind: TroubleKind::Energy { kinetic: ke, bound: energy_bound * mass },
+                particles: by_energy.iter().map(|x| x.1).take(16).collect(),
+            };
+        }
         NumericalError {
             step,
             time,
-            kind: TroubleKind::Runaway { speed: vmax2.sqrt(), limit },
+            kind: TroubleKind::Runaway { speed: fast[0].0.sqrt(), limit },
             particles: fast.iter().map(|x| x.1).take(16).collect(),
         }
     }
@@ -225,7 +261,7 @@ impl DemSystem {
 
     pub fn step(&mut self) -> Result<StepInfo, NumericalError> {
         let phys = &self.phys;
-        self.store.kick(phys);
+        self.store.half_kick(phys);
         let d2 = self.store.drift(phys);
         self.step += 1;
         self.time = self.step as f64 * phys.dt;
@@ -241,7 +277,7 @@ impl DemSystem {
         let vmax2 = self.store.kick(&self.phys);
         let limit = self.phys.max_speed;
         if !(vmax2 <= limit * limit) {
-            return Err(self.store.trouble(self.step, self.time, vmax2, limit));
+            return Err(self.store.trouble(self.step, self.time, vmax2, limit, self.phys.energy_per_mass));
         }
         Ok(info)
     }

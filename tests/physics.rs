@@ -1,0 +1,195 @@
+//! Physics validation and the engine's own contracts: the verification suite (analytic
+//! solutions, stated tolerances), forces independent of memory order and of neighbour-list
+//! rebuild timing, numerical trouble reported with step and particle, and the packing-10k bed.
+
+use dembal::config::scene::parse_scene;
+use dembal::dem::{DemSystem, ParticleState};
+use dembal::sim::{self, SimOptions};
+use std::path::Path;
+
+#[test]
+fn verification_suite_passes() {
+    let rows = dembal::validate::run_all();
+    let table = dembal::validate::table(&rows);
+    println!("{table}");
+    assert!(rows.len() >= 20, "suite lost cases:\n{table}");
+    let failed: Vec<_> = rows.iter().filter(|r| !r.pass).map(|r| r.case.clone()).collect();
+    assert!(failed.is_empty(), "failed: {failed:?}\n{table}");
+}
+
+/// A small, contact-rich scene: 600 spheres dropped into a box, with rolling resistance.
+fn drop_scene(extra: &[&str]) -> dembal::config::Scene {
+    let text = r#"
+name = "drop"
+case = "packing"
+dt = 2e-6
+end_time = 0.04
+seed = 9
+[domain]
+min = [-0.01, -0.01, 0.0]
+max = [0.01, 0.01, 0.04]
+[neighbour]
+skin = 0.0003
+[materials.glass]
+density = 2500.0
+youngs_modulus = 5e7
+poisson = 0.3
+restitution = 0.6
+friction = 0.4
+rolling_friction = 0.05
+[[walls]]
+type = "box"
+min = [-0.01, -0.01, 0.0]
+max = [0.01, 0.01, 0.04]
+material = "glass"
+[[insertion]]
+region = { min = [-0.009, -0.009, 0.001], max = [0.009, 0.009, 0.012] }
+count = 600
+radius_range = [0.0006, 0.0009]
+velocity = [0.05, -0.02, -0.3]
+material = "glass"
+"#;
+    let sets: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    parse_scene("drop.toml", text, &sets).expect("valid scene")
+}
+
+fn digest_after(scene: &dembal::config::Scene, order: impl Fn(Vec<ParticleState>) -> Vec<ParticleState>, steps: u64) -> (String, u64, u64) {
+    // Place the insertion batch once, then feed it to the engine in the given order.
+    let mut ins = sim::Inserter::new(scene);
+    let parts = ins.due(0, scene.phys.dt, &scene.materials, &[]).expect("fits");
+    let mut sys = DemSystem::new(scene.phys.clone());
+    sys.insert(&order(parts));
+    sys.prime();
+    let mut contacts = 0;
+    for _ in 0..steps {
+        contacts = sys.step().expect("stable").forces.contacts;
+    }
+    (sim::state_digest(&[sys.particles()]), sys.rebuilds, contacts)
+}
+
+#[test]
+fn forces_do_not_depend_on_memory_order() {
+    let sc = drop_scene(&[]);
+    let (a, _, contacts) = digest_after(&sc, |v| v, 20000);
+    assert!(contacts > 200, "the scene should be contact-rich, has {contacts} contacts");
+    let (b, _, _) = digest_after(&sc, |mut v| {
+        v.reverse();
+        v
+    }, 20000);
+    let (c, _, _) = digest_after(&sc, |mut v| {
+        // A fixed shuffle: interleave halves.
+        let h = v.split_off(v.len() / 2);
+        h.into_iter().zip(v).flat_map(|(x, y)| [x, y]).collect()
+    }, 20000);
+    assert_eq!(a, b);
+    assert_eq!(a, c);
+}
+
+#[test]
+fn rebuild_timing_does_not_change_physics() {
+    // Different skins rebuild the Verlet lists at different steps (and hold different
+    // non-touching pairs); touching pairs and their history must be the same.
+    let mut seen = Vec::new();
+    for skin in ["0.0003", "0.00005", "0.0012"] {
+        let sc = drop_scene(&[&format!("neighbour.skin={skin}")]);
+        let (d, rebuilds, contacts) = digest_after(&sc, |v| v, 20000);
+        assert!(contacts > 200, "contact-rich: {contacts}");
+        seen.push((skin, d, rebuilds));
+    }
+    assert!(seen[1].2 > 2 * seen[0].2, "a thin skin must rebuild more often: {seen:?}");
+    assert!(seen.iter().all(|s| s.1 == seen[0].1), "digests differ: {seen:?}");
+}
+
+#[test]
+fn runaway_is_reported_with_step_and_particle() {
+    let text = r#"
+name = "runaway"
+dt = 1e-6
+end_time = 1e-3
+gravity = [0.0, 0.0, 0.0]
+[domain]
+min = [-0.01, -0.01, -0.01]
+max = [0.01, 0.01, 0.01]
+[materials.m]
+density = 2500.0
+youngs_modulus = 1e8
+poisson = 0.3
+restitution = 0.9
+friction = 0.3
+[safety]
+max_speed = 1.0
+[[particles]]
+position = [0.0, 0.0, 0.0]
+radius = 0.001
+material = "m"
+[[particles]]
+position = [0.005, 0.0, 0.0]
+velocity = [2.0, 0.0, 0.0]
+radius = 0.001
+material = "m"
+"#;
+    let sc = parse_scene("runaway.toml", text, &[]).unwrap();
+    let err = match sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("the runaway check must trip"),
+    };
+    assert!(err.contains("runaway speed"), "{err}");
+    assert!(err.contains("at step 1 "), "{err}");
+    assert!(err.contains("particle ids [1]"), "{err}");
+}
+
+#[test]
+fn time_step_far_over_the_limit_is_detected_when_forced() {
+    // Stiff spheres pressed together by a fast impact with dt = 2 T_R: the override lets the
+    // scene through; the run must then stop cleanly with the step and particles, not write NaN.
+    let text = r#"
+name = "blowup"
+dt = 2e-5
+end_time = 2e-3
+allow_unsafe_dt = true
+gravity = [0.0, 0.0, 0.0]
+[domain]
+min = [-0.01, -0.01, -0.01]
+max = [0.01, 0.01, 0.01]
+[materials.m]
+density = 2500.0
+youngs_modulus = 1e9
+poisson = 0.3
+restitution = 1.0
+friction = 0.3
+[[particles]]
+position = [-0.0011, 0.0, 0.0]
+velocity = [1.0, 0.0, 0.0]
+radius = 0.001
+material = "m"
+[[particles]]
+position = [0.0011, 0.0, 0.0]
+velocity = [-1.0, 0.0, 0.0]
+radius = 0.001
+material = "m"
+"#;
+    let sc = parse_scene("blowup.toml", text, &[]).unwrap();
+    assert!(sc.phys.dt > sc.limits.rayleigh_s, "the case must be over the Rayleigh limit");
+    match sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }) {
+        Err(e) => {
+            let msg = e.to_string();
+            assert!(msg.contains("numerical trouble") && msg.contains("particle ids"), "{msg}");
+        }
+        Ok(out) => {
+            // If it did not explode, energy must not have been created from nothing.
+            let ke = out.summary.metrics["kinetic_energy_j"];
+            let m = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * 1e-9;
+            assert!(ke <= 1.0001 * m, "energy grew without a report: {ke} J > {m} J");
+        }
+    }
+}
+
+#[test]
+fn packing_10k_ends_with_a_dense_core() {
+    let sc = dembal::config::load_scene(Path::new("experiments/scenes/packing-10k.toml"), &[]).unwrap();
+    let out = sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }).unwrap();
+    let phi = out.summary.metrics["core_solid_fraction"];
+    println!("packing-10k core solid fraction {phi:.4}, {:.3e} particle-steps/s", out.summary.particle_steps_per_s);
+    assert!((0.55..=0.64).contains(&phi), "core solid fraction {phi}");
+    assert!(out.summary.metrics["max_overlap_over_d"] < 0.02);
+}
