@@ -152,11 +152,11 @@ pub fn hertz_mindlin<R: Rolling>(
 ) -> ContactOutput {
     let sqrt_rd = (c.r_eff * c.delta_n).sqrt();
     let s_n = 2.0 * p.y_eff * sqrt_rd;
-    let s_t = 8.0 * p.g_eff * sqrt_rd;
     let k_n = (2.0 / 3.0) * s_n;
     let eta_n = p.damp * (s_n * c.m_eff).sqrt();
-    let k_t = s_t;
-    let eta_t = p.damp * (s_t * c.m_eff).sqrt();
+    // S_t = 8 G* sqrt(R* d) = S_n (4 G*/Y*); eta_t = -2 sqrt(5/6) beta sqrt(S_t m*).
+    let k_t = s_n * p.st_over_sn;
+    let eta_t = eta_n * p.sqrt_st_over_sn;
 
     let vn_s = c.v_ij.dot(&c.n);
     let v_t = c.v_ij - c.n * vn_s;

@@ -34,7 +34,14 @@ pub fn compute<R: Rolling>(
         let rsum = ra + rb;
         let d2 = d.norm_squared();
         if d2 >= rsum * rsum {
-            c.active[s] = false;
+            if c.active[s] {
+                // Separated: forget the history and leave zeros, so the gather below can add
+                // every listed slot without asking which are in contact.
+                c.active[s] = false;
+                c.out_f[s] = V3::zeros();
+                c.out_t_lo[s] = V3::zeros();
+                c.out_t_hi[s] = V3::zeros();
+            }
             continue;
         }
         if !c.active[s] {
@@ -73,16 +80,17 @@ pub fn compute<R: Rolling>(
     for i in 0..p.n_owned {
         let mut f = V3::zeros();
         let mut t = V3::zeros();
+        // Slots of pairs not in contact hold +0.0, and adding +0.0 changes no sum that starts
+        // at +0.0 (x + 0.0 == x for every x but -0.0, and such a sum is never -0.0): the result
+        // is the sum over touching contacts in partner-id order, whatever else the row holds.
         for k in c.row_start[i] as usize..c.row_start[i + 1] as usize {
             let s = c.src[k] as usize;
-            if c.active[s] {
-                if c.is_lo(k) {
-                    f += c.out_f[s];
-                    t += c.out_t_lo[s];
-                } else {
-                    f -= c.out_f[s];
-                    t += c.out_t_hi[s];
-                }
+            if c.is_lo(k) {
+                f += c.out_f[s];
+                t += c.out_t_lo[s];
+            } else {
+                f -= c.out_f[s];
+                t += c.out_t_hi[s];
             }
         }
         let (ri, mi) = (p.radius[i], p.mass[i]);

@@ -47,6 +47,10 @@ pub struct PairParams {
     pub g_eff: f64,
     /// -2 sqrt(5/6) beta (>= 0): eta = damp * sqrt(S m*).
     pub damp: f64,
+    /// S_t / S_n = 4 G* / Y*, and its square root (eta_t / eta_n): the tangential stiffness
+    /// and damping follow from the normal ones without another square root per contact.
+    pub st_over_sn: f64,
+    pub sqrt_st_over_sn: f64,
     pub friction: f64,
     pub rolling_friction: f64,
     pub rolling: RollingLaw,
@@ -88,6 +92,8 @@ impl PairParams {
         PairParams {
             y_eff,
             g_eff,
+            st_over_sn: 4.0 * g_eff / y_eff,
+            sqrt_st_over_sn: (4.0 * g_eff / y_eff).sqrt(),
             damp: -2.0 * (5.0f64 / 6.0).sqrt() * damping_beta(restitution),
             friction,
             rolling_friction,

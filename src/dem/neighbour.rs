@@ -287,9 +287,11 @@ impl Contacts {
         self.hist.resize(np, History::default());
         self.active.clear();
         self.active.resize(np, false);
-        self.out_f.resize(np, V3::zeros());
-        self.out_t_lo.resize(np, V3::zeros());
-        self.out_t_hi.resize(np, V3::zeros());
+        // Every slot starts at zero: the force stage adds all listed slots (see forces.rs).
+        for v in [&mut self.out_f, &mut self.out_t_lo, &mut self.out_t_hi] {
+            v.clear();
+            v.resize(np, V3::zeros());
+        }
 
         // Merge the carried history into the computing slots (both sorted by partner id).
         for i in 0..n_owned {

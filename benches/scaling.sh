@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Cost per particle-step and bytes per particle at 1e4, 1e5 and 1e6 particles: a dense bed
+# (experiments/scenes/bench-bed.toml) of n^3 spheres on a lattice of 1.01 diameters, run for
+# 5000 steps of 1e-6 s on one core. The cost should stay flat as n grows.
+#
+#   benches/scaling.sh [sizes...]     (default: 22 47 100, i.e. 1.06e4, 1.04e5, 1e6 particles)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin=target/release/dembal
+[ -x "$bin" ] || cargo build --release
+sizes=("$@")
+[ ${#sizes[@]} -gt 0 ] || sizes=(22 47 100)
+printf "%10s %8s %12s %16s %14s %14s %10s\n" particles steps wall_s particle_steps/s ns/particle-step bytes/particle contacts
+for n in "${sizes[@]}"; do
+  read -r side height count < <(python3 -c "d=0.002; s=1.01*d; L=(${n}-1)*s+d; print(L, 1.4*L, ${n}**3)")
+  out=$(taskset -c "${BENCH_CPU:-0}" "$bin" sim experiments/scenes/bench-bed.toml -q --json \
+    --set "domain.max=[$side, $side, $height]" --set "walls.0.max=[$side, $side, $height]" \
+    --set "insertion.0.region.max=[$side, $side, $side]" --set "insertion.0.count=$count")
+  python3 - "$out" <<'PY'
+import json, sys
+s = json.loads(sys.argv[1])
+print(f"{s['particles']:>10} {s['steps']:>8} {s['wall_s']:>12.2f} {s['particle_steps_per_s']:>16.4e} "
+      f"{1e9 / s['particle_steps_per_s']:>14.1f} {s['bytes_per_particle']:>14.0f} {s['metrics']['contacts']:>10.0f}")
+PY
+done
