@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Cost per particle-step and bytes per particle at 1e4, 1e5 and 1e6 particles: a dense bed
 # (experiments/scenes/bench-bed.toml) of n^3 spheres on a lattice of 1.01 diameters, run for
-# 5000 steps of 1e-6 s on one core. The cost should stay flat as n grows.
+# 10000 steps of 1e-6 s on one core. The cost should stay flat as n grows.
 #
 #   benches/scaling.sh [sizes...]     (default: 22 47 100, i.e. 1.06e4, 1.04e5, 1e6 particles)
 set -euo pipefail

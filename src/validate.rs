@@ -252,6 +252,35 @@ fn rolling_resistance_case(rows: &mut Vec<Row>) {
     rows.push(rel("constant rolling resistance: deceleration (m/s^2)", 5.0 / 7.0 * mu_r * 9.81, a, 1e-2));
 }
 
+fn epsd_case(rows: &mut Vec<Row>) {
+    // EPSD (Ai et al. 2011): while rolling, the spring torque sits at its limit
+    // mu_r R* |F_n|, so the sphere decelerates like the constant model; once stopped it stays
+    // still (no sign-flipping torque), where the constant model chatters by about
+    // 2.5 mu_r g dt / R per half step.
+    let (v0, mu_r) = (0.05, 0.1);
+    let mut sys = resting([v0, 0.0, 0.0], [0.0, v0 / R, 0.0], 0.5, 0.5, mu_r, "epsd");
+    for _ in 0..2_500 {
+        sys.step().expect("finite");
+    }
+    let (t0, u0) = (sys.time, sys.particles().vel[0].x);
+    for _ in 0..10_000 {
+        sys.step().expect("finite");
+    }
+    let a = (u0 - sys.particles().vel[0].x) / (sys.time - t0);
+    rows.push(rel("EPSD rolling resistance: deceleration (m/s^2)", 5.0 / 7.0 * mu_r * 9.81, a, 1e-2));
+    // Stops after v0 / a = 71 ms; run to 150 ms and look at the spin left.
+    while sys.time < 0.15 {
+        sys.step().expect("finite");
+    }
+    let mut wmax: f64 = 0.0;
+    for _ in 0..5_000 {
+        sys.step().expect("finite");
+        wmax = wmax.max(sys.particles().omega[0].norm());
+    }
+    let chatter = 2.5 * mu_r * 9.81 * sys.phys.dt / R;
+    rows.push(abs("EPSD at rest: largest spin over 10 ms, over constant-model chatter", 0.0, wmax / chatter, 1e-2));
+}
+
 fn bouncing_ball_case(rows: &mut Vec<Row>) {
     let z0 = 0.01;
     let body = particle([0.0, 0.0, z0], [0.0; 3], [0.0; 3]) + FLOOR;
@@ -287,6 +316,7 @@ pub fn run_all() -> Vec<Row> {
     free_fall_case(&mut rows);
     slide_to_roll_case(&mut rows);
     rolling_resistance_case(&mut rows);
+    epsd_case(&mut rows);
     bouncing_ball_case(&mut rows);
     rows
 }

@@ -100,7 +100,12 @@ impl InsertionPlan {
                     };
                     let j = V3::new(rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))
                         * (self.jitter * free);
-                    let pos = lo + V3::new(x as f64, y as f64, z as f64) * s + j;
+                    let mut pos = lo + V3::new(x as f64, y as f64, z as f64) * s + j;
+                    // The jitter never pushes a particle out of the region (a sparse batch has
+                    // a wide free gap): clamping only moves it back towards its lattice site.
+                    for k in 0..3 {
+                        pos[k] = pos[k].clamp(self.region.0[k] + r, self.region.1[k] - r);
+                    }
                     let c = key(&pos);
                     let mut clear = true;
                     for dz in -1..=1 {
@@ -124,5 +129,54 @@ impl InsertionPlan {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(count: usize) -> InsertionPlan {
+        InsertionPlan {
+            region: (V3::new(0.0, 0.0, 0.0), V3::new(0.02, 0.02, 0.03)),
+            count,
+            per_batch: count,
+            first: 0.0,
+            every: 0.0,
+            radius: (0.0005, 0.001),
+            material: 0,
+            velocity: V3::zeros(),
+            jitter: 1.0,
+            seed: 3,
+        }
+    }
+
+    /// Regression: a sparse batch (few particles, wide lattice) was jittered out of its region
+    /// and through the walls.
+    #[test]
+    fn sparse_batch_stays_inside_its_region() {
+        let p = plan(6);
+        for batch in 0..20 {
+            for pl in p.place(batch, 6, &[]).unwrap() {
+                for k in 0..3 {
+                    assert!(pl.pos[k] - pl.radius >= p.region.0[k] - 1e-15 && pl.pos[k] + pl.radius <= p.region.1[k] + 1e-15);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dense_batch_never_overlaps_and_avoids_occupied() {
+        let p = plan(400);
+        let occupied = vec![(V3::new(0.01, 0.01, 0.015), 0.004)];
+        let v = p.place(0, 400, &occupied).unwrap();
+        assert!(v.len() > 300);
+        for (i, a) in v.iter().enumerate() {
+            assert!((a.pos - occupied[0].0).norm() >= a.radius + occupied[0].1);
+            for b in &v[i + 1..] {
+                assert!((a.pos - b.pos).norm() >= a.radius + b.radius);
+            }
+        }
+        assert_eq!(v, p.place(0, 400, &occupied).unwrap(), "seeded");
     }
 }

@@ -123,9 +123,11 @@ impl Store {
     /// the state) and carries their history along; ghosts must be absent.
     pub fn sort_owned(&mut self, grid: &CellGrid, history: HistoryRows) -> HistoryRows {
         let n = self.p.n_owned;
-        let cells: Vec<usize> = self.p.pos[..n].iter().map(|x| grid.cell_of(x)).collect();
+        // Morton order of the cells: neighbours in all three directions stay close in memory,
+        // which is what keeps the cost per particle-step flat once the arrays outgrow the caches.
+        let keys: Vec<u64> = self.p.pos[..n].iter().map(|x| morton(grid.coords(x))).collect();
         let mut perm: Vec<usize> = (0..n).collect();
-        perm.sort_by_key(|&i| cells[i]);
+        perm.sort_by_key(|&i| keys[i]);
         self.p.permute_owned(&perm);
         history.permute(&perm)
     }
@@ -186,6 +188,19 @@ impl Store {
             particles: fast.iter().map(|x| x.1).take(16).collect(),
         }
     }
+}
+
+/// Interleaves the low 21 bits of three cell coordinates into a Morton (Z-order) key.
+fn morton(c: [usize; 3]) -> u64 {
+    fn spread(mut x: u64) -> u64 {
+        x &= 0x1f_ffff;
+        x = (x | x << 32) & 0x1f_0000_0000_ffff;
+        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        (x | x << 2) & 0x1249_2492_4924_9249
+    }
+    spread(c[0] as u64) | spread(c[1] as u64) << 1 | spread(c[2] as u64) << 2
 }
 
 /// Per-step counters of the engine.
