@@ -5,10 +5,13 @@
 //! repartition, `runner` expands experiment matrices and runs them, `results` writes tables and
 //! output files.
 
+pub mod balance;
 pub mod cases;
 pub mod config;
 pub mod dem;
+pub mod domain;
 pub mod results;
+pub mod runner;
 pub mod sim;
 pub mod util;
 pub mod validate;

@@ -1,5 +1,6 @@
-//! The dembal command line. Subcommands: `sim` (run one scene), `validate` (the physics
-//! verification suite). Errors go to stderr with the exit code set; results go to stdout.
+//! The dembal command line. Subcommands: `sim` (run one scene), `run` (an experiment matrix),
+//! `report` (an experiment's tables), `validate` (the physics verification suite). Errors go to
+//! stderr with the exit code set; results go to stdout.
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -29,6 +30,35 @@ enum Cmd {
         /// Write VTU frames (overrides output.vtu).
         #[arg(long)]
         vtu: bool,
+    },
+    /// Run an experiment matrix: every unfinished run, results under results/<name>/.
+    Run {
+        experiment: PathBuf,
+        /// Override a key of the experiment file: dotted path, TOML value (e.g.
+        /// `matrix.0.axes.balance.ranks=[2]`, `repeats=3`; a scene key of every run:
+        /// `set.end_time=0.01`).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// List the runs and their ids (and which finished) without running anything.
+        #[arg(long)]
+        dry_run: bool,
+        /// Runs at once (threads; each run is single-threaded).
+        #[arg(long, short, default_value_t = 1)]
+        jobs: usize,
+        /// Stop starting runs after the first failure.
+        #[arg(long)]
+        fail_fast: bool,
+        /// Results folder (default: the experiment's `output`, else results/<name>).
+        #[arg(long)]
+        output: Option<PathBuf>,
+        /// No progress output (failures and the summary are still printed).
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Merge an experiment's parts and print its report (also written to DIR/report.md).
+    Report {
+        /// The results folder (results/<name>), or the experiment file.
+        dir: PathBuf,
     },
     /// Run the physics verification suite and print its table.
     Validate {
@@ -60,10 +90,52 @@ fn run(cli: Cli) -> Result<()> {
                     "{}: {} particles, {} steps in {:.2} s ({:.3e} particle-steps/s), digest {}",
                     s.scene, s.particles, s.steps, s.wall_s, s.particle_steps_per_s, s.state_digest
                 );
+                println!(
+                    "  {} virtual rank(s), {}: modelled parallel time {:.3} s ({}), {} rebalance(s) costing {:.3} s, imbalance mean {:.3} max {:.3}",
+                    s.ranks, s.partitioner, s.modelled_parallel_s, s.modelled_parallel_note, s.lb_count, s.lb_time_s, s.imbalance_mean, s.imbalance_max
+                );
                 for (k, v) in &s.metrics {
                     println!("  {k} = {v:.6}");
                 }
             }
+            Ok(())
+        }
+        Cmd::Run { experiment, set, dry_run, jobs, fail_fast, output, quiet } => {
+            let mut exp = dembal::runner::load(&experiment, &set)?;
+            if let Some(o) = output {
+                exp.output = o;
+            }
+            let plan = exp.plan()?;
+            if dry_run {
+                print!("{}", dembal::runner::listing(&exp, &plan));
+                return Ok(());
+            }
+            let opts = dembal::runner::ExecOptions { jobs: jobs.max(1), fail_fast, quiet };
+            let out = dembal::runner::execute(&exp, &plan, &opts)?;
+            println!(
+                "{}: {} runs: {} finished before, {} passed, {} failed{} in {:.1} s; tables: {} runs, {} steps, {} lb_events rows in {}",
+                exp.name,
+                out.planned,
+                out.skipped,
+                out.passed,
+                out.failed.len(),
+                if out.not_run > 0 { format!(", {} not started (--fail-fast)", out.not_run) } else { String::new() },
+                out.wall_s,
+                out.merged.runs,
+                out.merged.steps,
+                out.merged.lb_events,
+                exp.output.display()
+            );
+            for f in &out.failed {
+                println!("  FAILED {} [{}]: {}", f.id, f.label, f.error);
+            }
+            anyhow::ensure!(out.all_passed(), "{} of {} runs failed (recorded in {}/failed/, retried next time)", out.failed.len() + out.not_run, out.planned, exp.output.display());
+            Ok(())
+        }
+        Cmd::Report { dir } => {
+            // An experiment file stands for its results folder.
+            let dir = if dir.is_file() { dembal::runner::load(&dir, &[])?.output } else { dir };
+            print!("{}", dembal::results::report::report(&dir)?);
             Ok(())
         }
         Cmd::Validate { json } => {

@@ -1,11 +1,18 @@
-//! Running one scene: insertion schedule, the step loop, sampling, progress, VTU frames and
-//! the run summary (`dembal sim`). The physics is in `dem`; this file only drives it.
+//! Running one scene: insertion schedule, the step loop on R virtual ranks (`domain`), the
+//! balancing calls (`balance`), sampling, progress, VTU frames (plus a .vti of the background
+//! grid's ranks and weights) and the run summary (`dembal sim`). The physics is in `dem`; this
+//! file only drives it, and owns the work accounting: the modelled parallel time is the sum
+//! over steps of the slowest rank's thread CPU time plus the balancing time.
 
+pub use crate::balance::LbEvent;
+use crate::balance::{imbalance, rank_loads, Balancer};
 use crate::cases::{self, Metrics};
 use crate::config::Scene;
 use crate::dem::insertion::InsertionPlan;
-use crate::dem::{DemSystem, NumericalError, ParticleState, Particles, V3};
-use crate::results::vtk::VtuSeries;
+use crate::dem::neighbour::{CellGrid, HistoryRows};
+use crate::dem::{NumericalError, ParticleState, Particles, Store, V3};
+use crate::domain::{Decomposition, Domain, InProcess};
+use crate::results::vtk::{atomic_write, VtuSeries};
 use crate::util::{peak_memory_bytes, Digest};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -13,16 +20,34 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;
 
-/// One sampled step of the time series.
+/// One sampled step of the time series. Load figures cover the interval since the previous
+/// sample: per-rank thread CPU seconds summed over its steps (balancing rebuilds excluded).
 #[derive(Clone, Debug, Serialize)]
 pub struct StepRecord {
     pub step: u64,
     pub time: f64,
     pub particles: usize,
     pub kinetic_energy: f64,
+    /// Touching particle pairs, each counted once whatever the decomposition.
     pub contacts: u64,
     pub rebuilds: u64,
     pub wall_s: f64,
+    pub load_max_s: f64,
+    pub load_mean_s: f64,
+    pub load_min_s: f64,
+    /// Step-synchronous imbalance of the interval: the sum over its steps of the slowest
+    /// rank over the sum of the mean rank (what the modelled time pays for imbalance).
+    pub load_imbalance: f64,
+    /// Per-rank summed cell weights (the balancer's model) at this step.
+    pub weight_max: f64,
+    pub weight_mean: f64,
+    pub weight_min: f64,
+    pub weight_imbalance: f64,
+    /// Ghost particles summed over ranks at this step.
+    pub ghosts: usize,
+    /// Modelled parallel time so far (see `RunSummary::modelled_parallel_s`).
+    pub modelled_s: f64,
+    pub lb_count: usize,
 }
 
 /// The run summary printed by `dembal sim --json`.
@@ -36,21 +61,52 @@ pub struct RunSummary {
     pub wall_s: f64,
     pub particle_steps_per_s: f64,
     pub peak_memory_bytes: u64,
-    /// Bytes held by particle arrays plus neighbour lists and history, per particle.
+    /// Bytes held by particle arrays plus neighbour lists and history, per particle (ghost
+    /// copies included).
     pub bytes_per_particle: f64,
+    /// Hash of the particle states (decomposition-independent: the same for every rank count,
+    /// partitioner, weight and scheme).
     pub state_digest: String,
     pub rebuilds: u64,
     pub rayleigh_time_s: f64,
     pub hertz_time_s: f64,
     pub dt_over_rayleigh: f64,
+    pub ranks: usize,
+    pub partitioner: String,
+    /// Sum over steps of the slowest rank's thread CPU time, plus the balancing time.
+    pub modelled_parallel_s: f64,
+    pub modelled_parallel_note: String,
+    /// Thread CPU seconds of all ranks' work (steps and balancing rebuilds), summed.
+    pub rank_cpu_s: f64,
+    pub lb_count: usize,
+    /// Balancing time: partition (serial wall time) + slowest rank's migration + slowest
+    /// rank's rebuild, summed over events.
+    pub lb_time_s: f64,
+    /// Time-weighted mean imbalance: sum over steps of the slowest rank over sum over steps
+    /// of the mean rank (CPU time).
+    pub imbalance_mean: f64,
+    /// Largest `StepRecord::load_imbalance` of a sampling interval.
+    pub imbalance_max: f64,
+    /// Ghost particles summed over ranks, averaged over steps.
+    pub ghosts_mean: f64,
+    /// Particles moved between ranks by balancing events.
+    pub migrated_particles: u64,
+    /// The three parts of `lb_time_s`, summed over events.
+    pub lb_partition_s: f64,
+    pub lb_migration_s: f64,
+    pub lb_rebuild_s: f64,
     pub metrics: Metrics,
 }
+
+pub const MODELLED_NOTE: &str =
+    "modelled from per-rank thread CPU time: sum over steps of the slowest rank plus balancing time";
 
 #[derive(Debug)]
 pub enum SimError {
     Numerical(NumericalError),
     Insertion(String),
     Io(std::io::Error),
+    Partition(partitioners::PartitionError),
 }
 
 impl std::fmt::Display for SimError {
@@ -59,6 +115,7 @@ impl std::fmt::Display for SimError {
             SimError::Numerical(e) => write!(f, "numerical trouble: {e}"),
             SimError::Insertion(e) => write!(f, "insertion failed: {e}"),
             SimError::Io(e) => write!(f, "output failed: {e}"),
+            SimError::Partition(e) => write!(f, "partitioning failed: {e}"),
         }
     }
 }
@@ -79,13 +136,20 @@ impl Progress {
         let bar = (!quiet && tty).then(|| {
             let b = ProgressBar::new(total_steps);
             b.set_style(
-                ProgressStyle::with_template("{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} steps {msg} (eta {eta})")
-                    .expect("valid template"),
+                ProgressStyle::with_template(
+                    "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} steps {msg} (eta {eta})",
+                )
+                .expect("valid template"),
             );
             b.set_prefix(label.to_string());
             b
         });
-        Progress { bar, plain: !quiet && !tty, last_log: Instant::now(), label: label.to_string() }
+        Progress {
+            bar,
+            plain: !quiet && !tty,
+            last_log: Instant::now(),
+            label: label.to_string(),
+        }
     }
     pub fn update(&mut self, step: u64, total: u64, time: f64, particles: usize) {
         if let Some(b) = &self.bar {
@@ -93,7 +157,10 @@ impl Progress {
             b.set_message(format!("t = {time:.4} s, {particles} particles"));
         } else if self.plain && (self.last_log.elapsed().as_secs_f64() > 10.0 || step == total) {
             self.last_log = Instant::now();
-            eprintln!("[{}] step {step}/{total}, t = {time:.5} s, {particles} particles", self.label);
+            eprintln!(
+                "[{}] step {step}/{total}, t = {time:.5} s, {particles} particles",
+                self.label
+            );
         }
     }
     pub fn finish(&self) {
@@ -132,11 +199,31 @@ pub struct Inserter {
 impl Inserter {
     pub fn new(scene: &Scene) -> Self {
         let next_id = scene.particles.iter().map(|p| p.id + 1).max().unwrap_or(0);
-        Inserter { plans: scene.insertion.iter().map(|p| (p.clone(), 0, 0)).collect(), next_id, inserted: 0 }
+        Inserter {
+            plans: scene.insertion.iter().map(|p| (p.clone(), 0, 0)).collect(),
+            next_id,
+            inserted: 0,
+        }
+    }
+
+    /// Whether any batch is due at `step`: cheap, so the (many) steps where nothing is
+    /// inserted skip gathering the occupied positions.
+    pub fn is_due(&self, step: u64, dt: f64) -> bool {
+        self.plans.iter().any(|(plan, next, done)| {
+            *done < plan.count
+                && *next < plan.batches() + 1000
+                && (plan.batch_time(*next) / dt - 1e-9).ceil().max(0.0) as u64 <= step
+        })
     }
 
     /// The particles due at `step` (batch times are rounded up to whole steps).
-    pub fn due(&mut self, step: u64, dt: f64, materials: &[crate::dem::material::Material], occupied: &[(V3, f64)]) -> Result<Vec<ParticleState>, String> {
+    pub fn due(
+        &mut self,
+        step: u64,
+        dt: f64,
+        materials: &[crate::dem::material::Material],
+        occupied: &[(V3, f64)],
+    ) -> Result<Vec<ParticleState>, String> {
         let mut out = Vec::new();
         let mut occ: Vec<(V3, f64)> = occupied.to_vec();
         for (plan, next, done) in &mut self.plans {
@@ -152,7 +239,15 @@ impl Inserter {
                 for pl in placed {
                     let mass = rho * 4.0 / 3.0 * std::f64::consts::PI * pl.radius.powi(3);
                     occ.push((pl.pos, pl.radius));
-                    out.push(ParticleState { id: self.next_id, pos: pl.pos, vel: plan.velocity, omega: V3::zeros(), radius: pl.radius, mass, material: plan.material });
+                    out.push(ParticleState {
+                        id: self.next_id,
+                        pos: pl.pos,
+                        vel: plan.velocity,
+                        omega: V3::zeros(),
+                        radius: pl.radius,
+                        mass,
+                        material: plan.material,
+                    });
                     self.next_id += 1;
                     *done += 1;
                 }
@@ -174,83 +269,442 @@ pub struct SimOptions {
 pub struct SimOutcome {
     pub summary: RunSummary,
     pub steps: Vec<StepRecord>,
+    pub lb_events: Vec<LbEvent>,
 }
 
-/// Runs a scene on one domain.
+/// Threads the virtual ranks run on: `DEMBAL_THREADS` if set, else 1. Only wall-clock speed
+/// depends on it; every rank's work is measured on its own thread's CPU clock. One is the
+/// default because the ranks meet at a barrier a few times per step: on the shared 2-core
+/// machine, packing-10k on 8 ranks took 2.8 s wall on one thread and 8.9 s on two (load 6).
+pub fn rank_threads() -> usize {
+    std::env::var("DEMBAL_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .unwrap_or(1)
+        .max(1)
+}
+
+/// What one step did, for tests and drivers.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepOutcome {
+    pub rebuilt: bool,
+    pub balanced: bool,
+    pub migrated: u64,
+}
+
+/// A scene on R virtual ranks: the domain, the balancer, the insertion schedule and the work
+/// accounting. `run` drives it to the end; tests step it and compare states.
+pub struct Simulation<'a> {
+    pub scene: &'a Scene,
+    pub dom: Domain<InProcess>,
+    pub balancer: Balancer,
+    inserter: Inserter,
+    pub lb_events: Vec<LbEvent>,
+    pub particle_steps: u64,
+    /// Sum over steps of the slowest rank, of the mean rank, and of all ranks (CPU seconds).
+    pub slowest_s: f64,
+    mean_s: f64,
+    pub rank_cpu_s: f64,
+    ghosts_sum: f64,
+    interval_cpu: Vec<f64>,
+    interval_slowest: f64,
+    interval_mean: f64,
+    imbalance_max: f64,
+    pub lb_time_s: f64,
+    migrated_lb: u64,
+}
+
+impl<'a> Simulation<'a> {
+    pub fn new(scene: &'a Scene) -> Result<Self, SimError> {
+        Self::with_threads(scene, rank_threads())
+    }
+
+    pub fn with_threads(scene: &'a Scene, threads: usize) -> Result<Self, SimError> {
+        let b = &scene.balance;
+        let phys = &scene.phys;
+        let grid = CellGrid::new(phys.bounds.0, phys.bounds.1, b.cell_size);
+        let balancer = Balancer::new(
+            b.scheme,
+            b.weights,
+            &b.partitioner,
+            b.ranks,
+            grid.dims,
+            [grid.origin.x, grid.origin.y, grid.origin.z],
+            grid.size,
+            phys.dt,
+        )
+        .map_err(SimError::Partition)?;
+        let (owner, _) = balancer.initial().map_err(SimError::Partition)?;
+        let decomp = Decomposition::new(grid, b.ranks, owner);
+        let mut dom = Domain::new(phys.clone(), decomp, InProcess::new(b.ranks), threads);
+        dom.insert(&scene.particles);
+        let mut sim = Simulation {
+            scene,
+            dom,
+            balancer,
+            inserter: Inserter::new(scene),
+            lb_events: Vec::new(),
+            particle_steps: 0,
+            slowest_s: 0.0,
+            mean_s: 0.0,
+            rank_cpu_s: 0.0,
+            ghosts_sum: 0.0,
+            interval_cpu: vec![0.0; b.ranks],
+            interval_slowest: 0.0,
+            interval_mean: 0.0,
+            imbalance_max: 1.0,
+            lb_time_s: 0.0,
+            migrated_lb: 0,
+        };
+        sim.insert_due(0)?;
+        sim.dom.prime();
+        Ok(sim)
+    }
+
+    fn insert_due(&mut self, step: u64) -> Result<(), SimError> {
+        let dt = self.scene.phys.dt;
+        if !self.inserter.is_due(step, dt) {
+            return Ok(());
+        }
+        let occ: Vec<(V3, f64)> = self
+            .dom
+            .gather_states()
+            .iter()
+            .map(|s| (s.pos, s.radius))
+            .collect();
+        let new = self
+            .inserter
+            .due(step, dt, &self.scene.materials, &occ)
+            .map_err(SimError::Insertion)?;
+        self.dom.insert(&new);
+        Ok(())
+    }
+
+    /// Modelled parallel time so far: slowest rank per step plus balancing.
+    pub fn modelled_s(&self) -> f64 {
+        self.slowest_s + self.lb_time_s
+    }
+
+    /// One time step (insertion, balancing if due, the physics).
+    pub fn step(&mut self) -> Result<StepOutcome, SimError> {
+        let step = self.dom.step + 1;
+        self.insert_due(step)?;
+        self.particle_steps += self.dom.n_particles() as u64;
+        self.dom.begin_step();
+        let mut event = None;
+        if let Some(due) = self.balancer.due(step) {
+            let counts = self.dom.cell_counts();
+            let t0 = Instant::now();
+            let ranks = self.balancer.ranks;
+            let weights = self.balancer.weights.cells(&counts);
+            let loads = rank_loads(&self.dom.decomp.owner, &weights, ranks);
+            if let Some(reason) = self.balancer.decide(due, &loads) {
+                let (owner, _info) = self
+                    .balancer
+                    .partition(&weights, Some(&self.dom.decomp.owner))
+                    .map_err(SimError::Partition)?;
+                let after = rank_loads(&owner, &weights, ranks);
+                let moved_cells = self.dom.decomp.moved_cells(&owner);
+                self.dom.repartition(owner);
+                let (max, min) = (
+                    loads.iter().copied().fold(0.0, f64::max),
+                    loads.iter().copied().fold(f64::INFINITY, f64::min),
+                );
+                let avg = loads.iter().sum::<f64>() / ranks as f64;
+                event = Some(LbEvent {
+                    step,
+                    time: self.dom.time,
+                    reason: reason.to_string(),
+                    imbalance_before: imbalance(&loads),
+                    imbalance_after: imbalance(&after),
+                    spread_before: if avg > 0.0 { (max - min) / avg } else { 0.0 },
+                    migrated_particles: 0,
+                    moved_cells,
+                    partition_s: t0.elapsed().as_secs_f64(),
+                    migration_s: 0.0,
+                    rebuild_s: 0.0,
+                });
+            }
+        }
+        let info = self.dom.end_step().map_err(SimError::Numerical)?;
+        let mut max = 0.0f64;
+        let mut sum = 0.0;
+        let mut ghosts = 0usize;
+        for (k, r) in self.dom.ranks.iter().enumerate() {
+            max = max.max(r.work.cpu_s);
+            sum += r.work.cpu_s;
+            ghosts += r.work.ghosts;
+            self.interval_cpu[k] += r.work.cpu_s;
+            self.rank_cpu_s += r.lb_migration_s + r.lb_rebuild_s;
+        }
+        self.slowest_s += max;
+        self.mean_s += sum / self.dom.ranks.len() as f64;
+        self.interval_slowest += max;
+        self.interval_mean += sum / self.dom.ranks.len() as f64;
+        self.rank_cpu_s += sum;
+        self.ghosts_sum += ghosts as f64;
+        if let Some(mut ev) = event.take() {
+            ev.migrated_particles = info.migrated;
+            ev.migration_s = self
+                .dom
+                .ranks
+                .iter()
+                .map(|r| r.lb_migration_s)
+                .fold(0.0, f64::max);
+            ev.rebuild_s = self
+                .dom
+                .ranks
+                .iter()
+                .map(|r| r.lb_rebuild_s)
+                .fold(0.0, f64::max);
+            self.lb_time_s += ev.partition_s + ev.migration_s + ev.rebuild_s;
+            self.migrated_lb += ev.migrated_particles;
+            self.lb_events.push(ev);
+            return Ok(StepOutcome {
+                rebuilt: info.rebuilt,
+                balanced: true,
+                migrated: info.migrated,
+            });
+        }
+        Ok(StepOutcome {
+            rebuilt: info.rebuilt,
+            balanced: false,
+            migrated: info.migrated,
+        })
+    }
+
+    /// Per-rank summed cell weights now.
+    fn weight_loads(&mut self) -> (Vec<f64>, Vec<f64>) {
+        let counts = self.dom.cell_counts();
+        let weights = self.balancer.weights.cells(&counts);
+        let loads = rank_loads(&self.dom.decomp.owner, &weights, self.balancer.ranks);
+        (weights, loads)
+    }
+
+    /// A sample of the time series; resets the interval load counters.
+    pub fn record(&mut self, wall_s: f64) -> StepRecord {
+        let (_, loads) = self.weight_loads();
+        let iv = std::mem::replace(&mut self.interval_cpu, vec![0.0; self.balancer.ranks]);
+        let (slowest, mean) = (
+            std::mem::take(&mut self.interval_slowest),
+            std::mem::take(&mut self.interval_mean),
+        );
+        let load_imbalance = if mean > 0.0 { slowest / mean } else { 1.0 };
+        self.imbalance_max = self.imbalance_max.max(load_imbalance);
+        let n = iv.len() as f64;
+        StepRecord {
+            step: self.dom.step,
+            time: self.dom.time,
+            particles: self.dom.n_particles(),
+            kinetic_energy: self.dom.kinetic_energy(),
+            contacts: self.dom.contacts(),
+            rebuilds: self.dom.rebuilds,
+            wall_s,
+            load_max_s: iv.iter().copied().fold(0.0, f64::max),
+            load_mean_s: iv.iter().sum::<f64>() / n,
+            load_min_s: iv.iter().copied().fold(f64::INFINITY, f64::min),
+            load_imbalance,
+            weight_max: loads.iter().copied().fold(0.0, f64::max),
+            weight_mean: loads.iter().sum::<f64>() / n,
+            weight_min: loads.iter().copied().fold(f64::INFINITY, f64::min),
+            weight_imbalance: imbalance(&loads),
+            ghosts: self.dom.ranks.iter().map(|r| r.store.p.n_ghost()).sum(),
+            modelled_s: self.modelled_s(),
+            lb_count: self.lb_events.len(),
+        }
+    }
+
+    /// Hash of every particle's state (see `state_digest`).
+    pub fn digest(&self) -> String {
+        state_digest(&self.dom.stores())
+    }
+
+    /// Final metrics, computed on one store holding every particle in id order (so they do
+    /// not depend on the decomposition either).
+    pub fn metrics(&self) -> Metrics {
+        let phys = &self.scene.phys;
+        let mut store = Store::default();
+        for s in self.dom.gather_states() {
+            store.p.push_owned(&s);
+        }
+        let ngrid = phys.neighbour_grid();
+        let n = store.p.n_owned;
+        let hist = store.sort_owned(&ngrid, HistoryRows::empty(n));
+        let frames = phys.frames(self.dom.time);
+        store.build(phys, &ngrid, &frames, &hist);
+        cases::metrics(self.scene.case, &store, &phys.walls, &frames, phys.bounds)
+    }
+
+    pub fn summary(&self, wall: f64) -> RunSummary {
+        let scene = self.scene;
+        let n = self.dom.n_particles();
+        let steps = self.dom.step;
+        RunSummary {
+            scene: scene.name.clone(),
+            particles: n,
+            steps,
+            dt: scene.phys.dt,
+            simulated_time: self.dom.time,
+            wall_s: wall,
+            particle_steps_per_s: self.particle_steps as f64 / wall.max(1e-12),
+            peak_memory_bytes: peak_memory_bytes(),
+            bytes_per_particle: self.dom.bytes() as f64 / n.max(1) as f64,
+            state_digest: self.digest(),
+            rebuilds: self.dom.rebuilds,
+            rayleigh_time_s: scene.limits.rayleigh_s,
+            hertz_time_s: scene.limits.hertz_s,
+            dt_over_rayleigh: scene.phys.dt / scene.limits.rayleigh_s,
+            ranks: self.balancer.ranks,
+            partitioner: self.balancer.partitioner_name().to_string(),
+            modelled_parallel_s: self.modelled_s(),
+            modelled_parallel_note: MODELLED_NOTE.to_string(),
+            rank_cpu_s: self.rank_cpu_s,
+            lb_count: self.lb_events.len(),
+            lb_time_s: self.lb_time_s,
+            imbalance_mean: if self.mean_s > 0.0 {
+                self.slowest_s / self.mean_s
+            } else {
+                1.0
+            },
+            imbalance_max: self.imbalance_max,
+            ghosts_mean: self.ghosts_sum / steps.max(1) as f64,
+            migrated_particles: self.migrated_lb,
+            lb_partition_s: self
+                .lb_events
+                .iter()
+                .map(|e| e.partition_s)
+                .fold(0.0, |a, b| a + b),
+            lb_migration_s: self
+                .lb_events
+                .iter()
+                .map(|e| e.migration_s)
+                .fold(0.0, |a, b| a + b),
+            lb_rebuild_s: self
+                .lb_events
+                .iter()
+                .map(|e| e.rebuild_s)
+                .fold(0.0, |a, b| a + b),
+            metrics: self.metrics(),
+        }
+    }
+
+    /// Writes the background grid of the current decomposition: a .vti ImageData file with
+    /// CellData "rank", "weight" and "particles", for ParaView's subdomain pictures.
+    fn write_grid(&mut self, series: &mut GridSeries) -> std::io::Result<()> {
+        let counts = self.dom.cell_counts();
+        let weights = self.balancer.weights.cells(&counts);
+        series.write(
+            self.dom.time,
+            &self.dom.decomp.grid,
+            &self.dom.decomp.owner,
+            &weights,
+            &counts,
+        )
+    }
+}
+
+/// A series of .vti frames of the background grid (rank and weight per cell) and its .pvd.
+struct GridSeries {
+    dir: std::path::PathBuf,
+    stem: String,
+    frames: Vec<(f64, String)>,
+}
+
+impl GridSeries {
+    fn write(
+        &mut self,
+        time: f64,
+        grid: &CellGrid,
+        owner: &[u32],
+        weights: &[f64],
+        counts: &[u32],
+    ) -> std::io::Result<()> {
+        use std::fmt::Write as _;
+        let name = format!("{}_grid_{:05}.vti", self.stem, self.frames.len());
+        let [nx, ny, nz] = grid.dims;
+        let (o, h) = (grid.origin, grid.size);
+        let mut s = String::with_capacity(owner.len() * 24 + 1024);
+        let _ = write!(
+            s,
+            "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\" byte_order=\"LittleEndian\">\n  \
+             <ImageData WholeExtent=\"0 {nx} 0 {ny} 0 {nz}\" Origin=\"{:e} {:e} {:e}\" Spacing=\"{h:e} {h:e} {h:e}\">\n    \
+             <Piece Extent=\"0 {nx} 0 {ny} 0 {nz}\">\n      <CellData Scalars=\"rank\">\n        \
+             <DataArray type=\"Int32\" Name=\"rank\" format=\"ascii\">\n",
+            o.x, o.y, o.z
+        );
+        // VTK orders cells x fastest, then y, then z: the CellGrid index order.
+        for r in owner {
+            let _ = writeln!(s, "{r}");
+        }
+        s.push_str("        </DataArray>\n        <DataArray type=\"Float64\" Name=\"weight\" format=\"ascii\">\n");
+        for w in weights {
+            let _ = writeln!(s, "{w:e}");
+        }
+        s.push_str("        </DataArray>\n        <DataArray type=\"Int32\" Name=\"particles\" format=\"ascii\">\n");
+        for c in counts {
+            let _ = writeln!(s, "{c}");
+        }
+        s.push_str(
+            "        </DataArray>\n      </CellData>\n    </Piece>\n  </ImageData>\n</VTKFile>\n",
+        );
+        atomic_write(&self.dir.join(&name), s.as_bytes())?;
+        self.frames.push((time, name));
+        let mut pvd = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n  <Collection>\n");
+        for (t, f) in &self.frames {
+            let _ = writeln!(
+                pvd,
+                "    <DataSet timestep=\"{t:e}\" group=\"\" part=\"0\" file=\"{f}\"/>"
+            );
+        }
+        pvd.push_str("  </Collection>\n</VTKFile>\n");
+        atomic_write(
+            &self.dir.join(format!("{}_grid.pvd", self.stem)),
+            pvd.as_bytes(),
+        )
+    }
+}
+
+/// Runs a scene on `balance.ranks` virtual ranks (one rank: one subdomain, no ghosts).
 pub fn run(scene: &Scene, opts: &SimOptions) -> Result<SimOutcome, SimError> {
     let start = Instant::now();
     let dt = scene.phys.dt;
     let total = (scene.end_time / dt).round() as u64;
-    let mut sys = DemSystem::new(scene.phys.clone());
-    sys.insert(&scene.particles);
-    let mut inserter = Inserter::new(scene);
+    let mut sim = Simulation::new(scene)?;
     let sample_every = ((scene.output.every / dt).round() as u64).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
     let vtu_every = ((scene.output.vtu_every / dt).round() as u64).max(1);
-    let mut vtu = if vtu_on { Some(VtuSeries::new(Path::new(&scene.output.dir), &scene.name).map_err(SimError::Io)?) } else { None };
+    let mut vtu = if vtu_on {
+        Some(VtuSeries::new(Path::new(&scene.output.dir), &scene.name).map_err(SimError::Io)?)
+    } else {
+        None
+    };
+    let mut grid_series = vtu.as_ref().map(|_| GridSeries {
+        dir: Path::new(&scene.output.dir).to_path_buf(),
+        stem: scene.name.clone(),
+        frames: Vec::new(),
+    });
     let mut progress = Progress::new(&scene.name, total, opts.quiet);
     let mut records = Vec::new();
-    let mut particle_steps = 0u64;
-    let mut contacts = 0u64;
-
-    let insert_due = |sys: &mut DemSystem, inserter: &mut Inserter, step: u64| -> Result<(), SimError> {
-        let p = sys.particles();
-        let occ: Vec<(V3, f64)> = (0..p.n_owned).map(|i| (p.pos[i], p.radius[i])).collect();
-        let new = inserter.due(step, dt, &scene.materials, &occ).map_err(SimError::Insertion)?;
-        if !new.is_empty() {
-            sys.insert(&new);
-        }
-        Ok(())
-    };
-    insert_due(&mut sys, &mut inserter, 0)?;
-    sys.prime();
     for step in 1..=total {
-        insert_due(&mut sys, &mut inserter, step)?;
-        let n = sys.particles().n_owned;
-        let info = sys.step().map_err(SimError::Numerical)?;
-        particle_steps += n as u64;
-        contacts = info.forces.contacts;
+        sim.step()?;
         if step % sample_every == 0 || step == total {
-            records.push(StepRecord {
-                step,
-                time: sys.time,
-                particles: n,
-                kinetic_energy: sys.kinetic_energy(),
-                contacts,
-                rebuilds: sys.rebuilds,
-                wall_s: start.elapsed().as_secs_f64(),
-            });
-            progress.update(step, total, sys.time, n);
+            records.push(sim.record(start.elapsed().as_secs_f64()));
+            progress.update(step, total, sim.dom.time, sim.dom.n_particles());
         }
-        if let Some(v) = &mut vtu {
+        if let (Some(v), Some(g)) = (&mut vtu, &mut grid_series) {
             if step % vtu_every == 0 || step == total {
-                v.write(sys.time, &[sys.particles()]).map_err(SimError::Io)?;
+                v.write(sim.dom.time, &sim.dom.stores())
+                    .map_err(SimError::Io)?;
+                sim.write_grid(g).map_err(SimError::Io)?;
             }
         }
     }
     progress.finish();
     let wall = start.elapsed().as_secs_f64();
-    let _ = contacts;
-    let frames = sys.phys.frames(sys.time);
-    let metrics = cases::metrics(scene.case, &sys.store, &sys.phys.walls, &frames, sys.phys.bounds);
-    let p = sys.particles();
-    let bytes = p.bytes() + sys.store.contacts.bytes();
-    let summary = RunSummary {
-        scene: scene.name.clone(),
-        particles: p.n_owned,
-        steps: total,
-        dt,
-        simulated_time: sys.time,
-        wall_s: wall,
-        particle_steps_per_s: particle_steps as f64 / wall.max(1e-12),
-        peak_memory_bytes: peak_memory_bytes(),
-        bytes_per_particle: bytes as f64 / p.n_owned.max(1) as f64,
-        state_digest: state_digest(&[p]),
-        rebuilds: sys.rebuilds,
-        rayleigh_time_s: scene.limits.rayleigh_s,
-        hertz_time_s: scene.limits.hertz_s,
-        dt_over_rayleigh: dt / scene.limits.rayleigh_s,
-        metrics,
-    };
-    Ok(SimOutcome { summary, steps: records })
+    let summary = sim.summary(wall);
+    Ok(SimOutcome {
+        summary,
+        steps: records,
+        lb_events: sim.lb_events,
+    })
 }

@@ -25,11 +25,25 @@ pub struct Row {
 
 fn rel(case: impl Into<String>, expected: f64, measured: f64, tolerance: f64) -> Row {
     let err = ((measured - expected) / expected).abs();
-    Row { case: case.into(), expected, measured, tolerance, absolute: false, pass: err <= tolerance }
+    Row {
+        case: case.into(),
+        expected,
+        measured,
+        tolerance,
+        absolute: false,
+        pass: err <= tolerance,
+    }
 }
 
 fn abs(case: impl Into<String>, expected: f64, measured: f64, tolerance: f64) -> Row {
-    Row { case: case.into(), expected, measured, tolerance, absolute: true, pass: (measured - expected).abs() <= tolerance }
+    Row {
+        case: case.into(),
+        expected,
+        measured,
+        tolerance,
+        absolute: true,
+        pass: (measured - expected).abs() <= tolerance,
+    }
 }
 
 /// Hertz duration constant: t_c = 2 (int_0^1 dx / sqrt(1 - x^(5/2))) delta_max / v = 2.94328 delta_max / v.
@@ -53,7 +67,8 @@ fn scene(body: &str, dt: f64, end: f64, gravity: f64, mat: &str) -> DemSystem {
         "name = \"verify\"\ndt = {dt:e}\nend_time = {end:e}\ngravity = [0.0, 0.0, {gravity}]\n\
          [domain]\nmin = [-0.05, -0.05, -0.05]\nmax = [0.05, 0.05, 0.05]\n{mat}\n{body}"
     );
-    let sc = parse_scene("<validate>", &text, &[]).unwrap_or_else(|e| panic!("verification scene: {e}\n{text}"));
+    let sc = parse_scene("<validate>", &text, &[])
+        .unwrap_or_else(|e| panic!("verification scene: {e}\n{text}"));
     let mut sys = DemSystem::new(sc.phys.clone());
     sys.insert(&sc.particles);
     sys.prime();
@@ -69,7 +84,11 @@ fn particle(x: [f64; 3], v: [f64; 3], w: [f64; 3]) -> String {
 const FLOOR: &str = "[[walls]]\ntype = \"plane\"\npoint = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\nmaterial = \"m\"\n";
 
 fn idx(sys: &DemSystem, id: u64) -> usize {
-    sys.particles().id.iter().position(|&x| x == id).expect("particle present")
+    sys.particles()
+        .id
+        .iter()
+        .position(|&x| x == id)
+        .expect("particle present")
 }
 
 fn mass() -> f64 {
@@ -88,7 +107,12 @@ struct Impact {
     max_force: f64,
 }
 
-fn impact(sys: &mut DemSystem, overlap: impl Fn(&DemSystem) -> f64, force: impl Fn(&DemSystem) -> f64, max_steps: u64) -> Impact {
+fn impact(
+    sys: &mut DemSystem,
+    overlap: impl Fn(&DemSystem) -> f64,
+    force: impl Fn(&DemSystem) -> f64,
+    max_steps: u64,
+) -> Impact {
     let dt = sys.phys.dt;
     let mut prev = overlap(sys);
     let (mut t_in, mut t_out) = (None, None);
@@ -108,7 +132,11 @@ fn impact(sys: &mut DemSystem, overlap: impl Fn(&DemSystem) -> f64, force: impl 
         fmax = fmax.max(force(sys));
         prev = d;
     }
-    Impact { duration: t_out.unwrap_or(f64::NAN) - t_in.unwrap_or(f64::NAN), max_overlap: dmax, max_force: fmax }
+    Impact {
+        duration: t_out.unwrap_or(f64::NAN) - t_in.unwrap_or(f64::NAN),
+        max_overlap: dmax,
+        max_force: fmax,
+    }
 }
 
 fn hertz_cases(rows: &mut Vec<Row>) {
@@ -118,7 +146,8 @@ fn hertz_cases(rows: &mut Vec<Row>) {
     let dmax = hertz_max_overlap(m_eff, r_eff, y_eff(), vrel);
     let tc = HERTZ_DURATION_CONSTANT * dmax / vrel;
     let dt = tc / 2000.0;
-    let body = particle([-1.05 * R, 0.0, 0.0], [v, 0.0, 0.0], [0.0; 3]) + &particle([1.05 * R, 0.0, 0.0], [-v, 0.0, 0.0], [0.0; 3]);
+    let body = particle([-1.05 * R, 0.0, 0.0], [v, 0.0, 0.0], [0.0; 3])
+        + &particle([1.05 * R, 0.0, 0.0], [-v, 0.0, 0.0], [0.0; 3]);
     let mut sys = scene(&body, dt, 1.0, 0.0, &material(1.0, 0.0, 0.0));
     let ov = |s: &DemSystem| {
         let p = s.particles();
@@ -126,9 +155,24 @@ fn hertz_cases(rows: &mut Vec<Row>) {
     };
     let fo = |s: &DemSystem| s.particles().force[idx(s, 0)].norm();
     let im = impact(&mut sys, ov, fo, 1_000_000);
-    rows.push(rel("hertz sphere-sphere: contact duration (s)", tc, im.duration, 5e-3));
-    rows.push(rel("hertz sphere-sphere: max overlap (m)", dmax, im.max_overlap, 5e-3));
-    rows.push(rel("hertz sphere-sphere: max force (N)", hertz_max_force(m_eff, r_eff, y_eff(), vrel), im.max_force, 5e-3));
+    rows.push(rel(
+        "hertz sphere-sphere: contact duration (s)",
+        tc,
+        im.duration,
+        5e-3,
+    ));
+    rows.push(rel(
+        "hertz sphere-sphere: max overlap (m)",
+        dmax,
+        im.max_overlap,
+        5e-3,
+    ));
+    rows.push(rel(
+        "hertz sphere-sphere: max force (N)",
+        hertz_max_force(m_eff, r_eff, y_eff(), vrel),
+        im.max_force,
+        5e-3,
+    ));
 
     // Sphere-wall: m* = m, R* = R. The wall has the particle's material, so Y* is the same
     // pair formula (physics.md: wall material Y, nu).
@@ -141,9 +185,24 @@ fn hertz_cases(rows: &mut Vec<Row>) {
     let ov = |s: &DemSystem| R - s.particles().pos[0].z;
     let fo = |s: &DemSystem| s.particles().force[0].norm();
     let im = impact(&mut sys, ov, fo, 1_000_000);
-    rows.push(rel("hertz sphere-wall: contact duration (s)", tc, im.duration, 5e-3));
-    rows.push(rel("hertz sphere-wall: max overlap (m)", dmax, im.max_overlap, 5e-3));
-    rows.push(rel("hertz sphere-wall: max force (N)", hertz_max_force(m_eff, r_eff, y_eff(), v), im.max_force, 5e-3));
+    rows.push(rel(
+        "hertz sphere-wall: contact duration (s)",
+        tc,
+        im.duration,
+        5e-3,
+    ));
+    rows.push(rel(
+        "hertz sphere-wall: max overlap (m)",
+        dmax,
+        im.max_overlap,
+        5e-3,
+    ));
+    rows.push(rel(
+        "hertz sphere-wall: max force (N)",
+        hertz_max_force(m_eff, r_eff, y_eff(), v),
+        im.max_force,
+        5e-3,
+    ));
 }
 
 fn restitution_cases(rows: &mut Vec<Row>) {
@@ -153,7 +212,8 @@ fn restitution_cases(rows: &mut Vec<Row>) {
     let dt = tc / 1000.0;
     for k in 0..=5 {
         let e = k as f64 * 0.2;
-        let body = particle([-1.01 * R, 0.0, 0.0], [v, 0.0, 0.0], [0.0; 3]) + &particle([1.01 * R, 0.0, 0.0], [-v, 0.0, 0.0], [0.0; 3]);
+        let body = particle([-1.01 * R, 0.0, 0.0], [v, 0.0, 0.0], [0.0; 3])
+            + &particle([1.01 * R, 0.0, 0.0], [-v, 0.0, 0.0], [0.0; 3]);
         let mut sys = scene(&body, dt, 1.0, 0.0, &material(e, 0.0, 0.0));
         // Run until separation, or 20 contact durations (e = 0 never separates: it creeps
         // towards zero overlap, so its rebound speed is read at the end).
@@ -173,7 +233,12 @@ fn restitution_cases(rows: &mut Vec<Row>) {
         }
         let p = sys.particles();
         let vout = (p.vel[idx(&sys, 1)] - p.vel[idx(&sys, 0)]).x;
-        rows.push(abs(format!("restitution sphere-sphere e = {e:.1}"), e, vout / (2.0 * v), 1e-3));
+        rows.push(abs(
+            format!("restitution sphere-sphere e = {e:.1}"),
+            e,
+            vout / (2.0 * v),
+            1e-3,
+        ));
     }
     // Sphere-wall at e = 0.5: the same law with m* = m, R* = R.
     let dmax = hertz_max_overlap(mass(), R, y_eff(), v);
@@ -183,7 +248,12 @@ fn restitution_cases(rows: &mut Vec<Row>) {
     while !(sys.particles().pos[0].z > R && sys.particles().vel[0].z > 0.0) {
         sys.step().expect("finite");
     }
-    rows.push(abs("restitution sphere-wall e = 0.5", 0.5, sys.particles().vel[0].z / v, 1e-3));
+    rows.push(abs(
+        "restitution sphere-wall e = 0.5",
+        0.5,
+        sys.particles().vel[0].z / v,
+        1e-3,
+    ));
 }
 
 fn oblique_case(rows: &mut Vec<Row>) {
@@ -200,9 +270,24 @@ fn oblique_case(rows: &mut Vec<Row>) {
         sys.step().expect("finite");
     }
     let p = sys.particles();
-    rows.push(rel("oblique gross sliding: tangential velocity after (m/s)", vt - mu * (1.0 + e) * vn, p.vel[0].x, 2e-3));
-    rows.push(rel("oblique gross sliding: spin after (rad/s)", 2.5 * mu * (1.0 + e) * vn / R, p.omega[0].y, 2e-3));
-    rows.push(abs("oblique gross sliding: normal restitution", e, p.vel[0].z / vn, 1e-3));
+    rows.push(rel(
+        "oblique gross sliding: tangential velocity after (m/s)",
+        vt - mu * (1.0 + e) * vn,
+        p.vel[0].x,
+        2e-3,
+    ));
+    rows.push(rel(
+        "oblique gross sliding: spin after (rad/s)",
+        2.5 * mu * (1.0 + e) * vn / R,
+        p.omega[0].y,
+        2e-3,
+    ));
+    rows.push(abs(
+        "oblique gross sliding: normal restitution",
+        e,
+        p.vel[0].z / vn,
+        1e-3,
+    ));
 }
 
 fn free_fall_case(rows: &mut Vec<Row>) {
@@ -212,8 +297,18 @@ fn free_fall_case(rows: &mut Vec<Row>) {
     for _ in 0..(t / dt).round() as u64 {
         sys.step().expect("finite");
     }
-    rows.push(rel("free fall: height after 0.05 s (m)", z0 - 0.5 * 9.81 * t * t, sys.particles().pos[0].z, 1e-9));
-    rows.push(rel("free fall: velocity after 0.05 s (m/s)", -9.81 * t, sys.particles().vel[0].z, 1e-9));
+    rows.push(rel(
+        "free fall: height after 0.05 s (m)",
+        z0 - 0.5 * 9.81 * t * t,
+        sys.particles().pos[0].z,
+        1e-9,
+    ));
+    rows.push(rel(
+        "free fall: velocity after 0.05 s (m/s)",
+        -9.81 * t,
+        sys.particles().vel[0].z,
+        1e-9,
+    ));
 }
 
 /// A sphere resting on the floor (at its static overlap) with a given velocity and spin.
@@ -221,7 +316,9 @@ fn resting(v: [f64; 3], w: [f64; 3], e: f64, mu: f64, mu_r: f64, rolling: &str) 
     let m = mass();
     // Static Hertz overlap under gravity: m g = (4/3) Y* sqrt(R) d^(3/2).
     let d = (m * 9.81 / (4.0 / 3.0 * y_eff() * R.sqrt())).powf(2.0 / 3.0);
-    let body = particle([0.0, 0.0, R - d], v, w) + FLOOR + &format!("[contact]\nrolling = \"{rolling}\"\n");
+    let body = particle([0.0, 0.0, R - d], v, w)
+        + FLOOR
+        + &format!("[contact]\nrolling = \"{rolling}\"\n");
     scene(&body, 2e-6, 1.0, -9.81, &material(e, mu, mu_r))
 }
 
@@ -233,13 +330,30 @@ fn slide_to_roll_case(rows: &mut Vec<Row>) {
         sys.step().expect("finite");
     }
     let p = sys.particles();
-    rows.push(rel("slide to roll: final speed / initial (5/7)", 5.0 / 7.0, p.vel[0].x / v0, 2e-3));
-    rows.push(rel("slide to roll: rolling without slip (w R / v)", 1.0, p.omega[0].y * R / p.vel[0].x, 2e-3));
+    rows.push(rel(
+        "slide to roll: final speed / initial (5/7)",
+        5.0 / 7.0,
+        p.vel[0].x / v0,
+        2e-3,
+    ));
+    rows.push(rel(
+        "slide to roll: rolling without slip (w R / v)",
+        1.0,
+        p.omega[0].y * R / p.vel[0].x,
+        2e-3,
+    ));
 }
 
 fn rolling_resistance_case(rows: &mut Vec<Row>) {
     let (v0, mu_r) = (0.1, 0.1);
-    let mut sys = resting([v0, 0.0, 0.0], [0.0, v0 / R, 0.0], 0.5, 0.5, mu_r, "constant");
+    let mut sys = resting(
+        [v0, 0.0, 0.0],
+        [0.0, v0 / R, 0.0],
+        0.5,
+        0.5,
+        mu_r,
+        "constant",
+    );
     // Settle the contact briefly, then measure the mean deceleration over 50 ms.
     for _ in 0..2_500 {
         sys.step().expect("finite");
@@ -249,7 +363,12 @@ fn rolling_resistance_case(rows: &mut Vec<Row>) {
         sys.step().expect("finite");
     }
     let a = (u0 - sys.particles().vel[0].x) / (sys.time - t0);
-    rows.push(rel("constant rolling resistance: deceleration (m/s^2)", 5.0 / 7.0 * mu_r * 9.81, a, 1e-2));
+    rows.push(rel(
+        "constant rolling resistance: deceleration (m/s^2)",
+        5.0 / 7.0 * mu_r * 9.81,
+        a,
+        1e-2,
+    ));
 }
 
 fn epsd_case(rows: &mut Vec<Row>) {
@@ -267,7 +386,12 @@ fn epsd_case(rows: &mut Vec<Row>) {
         sys.step().expect("finite");
     }
     let a = (u0 - sys.particles().vel[0].x) / (sys.time - t0);
-    rows.push(rel("EPSD rolling resistance: deceleration (m/s^2)", 5.0 / 7.0 * mu_r * 9.81, a, 1e-2));
+    rows.push(rel(
+        "EPSD rolling resistance: deceleration (m/s^2)",
+        5.0 / 7.0 * mu_r * 9.81,
+        a,
+        1e-2,
+    ));
     // Stops after v0 / a = 71 ms; run to 150 ms and look at the spin left.
     while sys.time < 0.15 {
         sys.step().expect("finite");
@@ -278,7 +402,12 @@ fn epsd_case(rows: &mut Vec<Row>) {
         wmax = wmax.max(sys.particles().omega[0].norm());
     }
     let chatter = 2.5 * mu_r * 9.81 * sys.phys.dt / R;
-    rows.push(abs("EPSD at rest: largest spin over 10 ms, over constant-model chatter", 0.0, wmax / chatter, 1e-2));
+    rows.push(abs(
+        "EPSD at rest: largest spin over 10 ms, over constant-model chatter",
+        0.0,
+        wmax / chatter,
+        1e-2,
+    ));
 }
 
 fn bouncing_ball_case(rows: &mut Vec<Row>) {
@@ -303,7 +432,12 @@ fn bouncing_ball_case(rows: &mut Vec<Row>) {
         }
         in_contact = touching;
     }
-    rows.push(rel("elastic ball: energy after 20 bounces / initial", 1.0, energy(&sys) / e0, 1e-3));
+    rows.push(rel(
+        "elastic ball: energy after 20 bounces / initial",
+        1.0,
+        energy(&sys) / e0,
+        1e-3,
+    ));
     let _ = V3::zeros();
 }
 
@@ -322,10 +456,24 @@ pub fn run_all() -> Vec<Row> {
 }
 
 pub fn table(rows: &[Row]) -> String {
-    let mut s = format!("{:<56} {:>14} {:>14} {:>12} {:>5}\n", "case", "expected", "measured", "tolerance", "pass");
+    let mut s = format!(
+        "{:<56} {:>14} {:>14} {:>12} {:>5}\n",
+        "case", "expected", "measured", "tolerance", "pass"
+    );
     for r in rows {
-        let tol = format!("{:.0e} {}", r.tolerance, if r.absolute { "abs" } else { "rel" });
-        s += &format!("{:<56} {:>14.6e} {:>14.6e} {:>12} {:>5}\n", r.case, r.expected, r.measured, tol, if r.pass { "yes" } else { "NO" });
+        let tol = format!(
+            "{:.0e} {}",
+            r.tolerance,
+            if r.absolute { "abs" } else { "rel" }
+        );
+        s += &format!(
+            "{:<56} {:>14.6e} {:>14.6e} {:>12} {:>5}\n",
+            r.case,
+            r.expected,
+            r.measured,
+            tol,
+            if r.pass { "yes" } else { "NO" }
+        );
     }
     s
 }

@@ -46,7 +46,14 @@ dir = "{dir}"
 fn insertion_batches_fire_at_their_times() {
     let dir = tempfile::tempdir().unwrap();
     let sc = scene(dir.path().to_str().unwrap(), &[]);
-    let out = sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }).unwrap();
+    let out = sim::run(
+        &sc,
+        &SimOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     // Batch times 1, 4, 7, ... ms. The first batch finds the region empty and places all 100;
     // later ones place what fits between the falling particles and defer the rest, so the
     // count changes only right after batch times and reaches 300.
@@ -65,14 +72,31 @@ fn insertion_batches_fire_at_their_times() {
         if b.1 > a.1 {
             let k = ((b.0 - 0.001) / 0.003 + 1e-6).floor();
             let batch = 0.001 + k * 0.003;
-            assert!(batch > a.0 - 1e-9 && batch <= b.0 + 1e-9, "count rose between {a:?} and {b:?} without a batch");
+            assert!(
+                batch > a.0 - 1e-9 && batch <= b.0 + 1e-9,
+                "count rose between {a:?} and {b:?} without a batch"
+            );
         }
     }
     // The same seed places the same particles; another seed does not.
-    let again = sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }).unwrap();
+    let again = sim::run(
+        &sc,
+        &SimOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(again.summary.state_digest, out.summary.state_digest);
     let other = scene(dir.path().to_str().unwrap(), &["seed=2".to_string()]);
-    let other = sim::run(&other, &SimOptions { quiet: true, ..Default::default() }).unwrap();
+    let other = sim::run(
+        &other,
+        &SimOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_ne!(other.summary.state_digest, out.summary.state_digest);
 }
 
@@ -80,18 +104,44 @@ fn insertion_batches_fire_at_their_times() {
 fn vtu_series_lists_frames_with_the_particle_fields() {
     let dir = tempfile::tempdir().unwrap();
     let sc = scene(dir.path().to_str().unwrap(), &[]);
-    sim::run(&sc, &SimOptions { quiet: true, vtu: Some(true) }).unwrap();
+    sim::run(
+        &sc,
+        &SimOptions {
+            quiet: true,
+            vtu: Some(true),
+        },
+    )
+    .unwrap();
     let pvd = std::fs::read_to_string(dir.path().join("batches.pvd")).expect("pvd written");
     let frames: Vec<&str> = pvd.lines().filter(|l| l.contains("<DataSet")).collect();
     assert!(frames.len() >= 3, "{pvd}");
     let last = frames.last().unwrap();
-    let file = last.split("file=\"").nth(1).unwrap().split('"').next().unwrap();
+    let file = last
+        .split("file=\"")
+        .nth(1)
+        .unwrap()
+        .split('"')
+        .next()
+        .unwrap();
     let vtu = std::fs::read_to_string(dir.path().join(file)).expect("frame written");
-    assert!(vtu.contains("NumberOfPoints=\"300\""), "last frame holds the 300 particles");
-    for field in ["Name=\"id\"", "Name=\"radius\"", "Name=\"velocity\"", "Name=\"spin\"", "Name=\"rank\""] {
+    assert!(
+        vtu.contains("NumberOfPoints=\"300\""),
+        "last frame holds the 300 particles"
+    );
+    for field in [
+        "Name=\"id\"",
+        "Name=\"radius\"",
+        "Name=\"velocity\"",
+        "Name=\"spin\"",
+        "Name=\"rank\"",
+    ] {
         assert!(vtu.contains(field), "missing {field}");
     }
-    assert!(!dir.path().read_dir().unwrap().any(|e| e.unwrap().path().to_string_lossy().ends_with(".tmp")));
+    assert!(!dir.path().read_dir().unwrap().any(|e| e
+        .unwrap()
+        .path()
+        .to_string_lossy()
+        .ends_with(".tmp")));
 
     // Read it back as ParaView's reader would, with meshio, when Python has it.
     let script = format!(
@@ -99,7 +149,10 @@ fn vtu_series_lists_frames_with_the_particle_fields() {
          assert set(m.point_data) >= {{'id', 'radius', 'velocity', 'spin'}}, m.point_data.keys(); print('ok')",
         dir.path().join(file).to_str().unwrap()
     );
-    match std::process::Command::new("python3").args(["-c", &script]).output() {
+    match std::process::Command::new("python3")
+        .args(["-c", &script])
+        .output()
+    {
         Ok(o) if o.status.success() => assert!(String::from_utf8_lossy(&o.stdout).contains("ok")),
         Ok(o) => {
             let err = String::from_utf8_lossy(&o.stderr);
@@ -109,7 +162,9 @@ fn vtu_series_lists_frames_with_the_particle_fields() {
                 panic!("meshio could not read the VTU: {err}");
             }
         }
-        Err(e) => assert!(std::env::var_os("CI").is_none(), "python3 missing in CI: {e}"),
+        Err(e) => assert!(
+            std::env::var_os("CI").is_none(),
+            "python3 missing in CI: {e}"
+        ),
     }
 }
-

@@ -13,7 +13,11 @@ fn verification_suite_passes() {
     let table = dembal::validate::table(&rows);
     println!("{table}");
     assert!(rows.len() >= 20, "suite lost cases:\n{table}");
-    let failed: Vec<_> = rows.iter().filter(|r| !r.pass).map(|r| r.case.clone()).collect();
+    let failed: Vec<_> = rows
+        .iter()
+        .filter(|r| !r.pass)
+        .map(|r| r.case.clone())
+        .collect();
     assert!(failed.is_empty(), "failed: {failed:?}\n{table}");
 }
 
@@ -53,10 +57,16 @@ material = "glass"
     parse_scene("drop.toml", text, &sets).expect("valid scene")
 }
 
-fn digest_after(scene: &dembal::config::Scene, order: impl Fn(Vec<ParticleState>) -> Vec<ParticleState>, steps: u64) -> (String, u64, u64) {
+fn digest_after(
+    scene: &dembal::config::Scene,
+    order: impl Fn(Vec<ParticleState>) -> Vec<ParticleState>,
+    steps: u64,
+) -> (String, u64, u64) {
     // Place the insertion batch once, then feed it to the engine in the given order.
     let mut ins = sim::Inserter::new(scene);
-    let parts = ins.due(0, scene.phys.dt, &scene.materials, &[]).expect("fits");
+    let parts = ins
+        .due(0, scene.phys.dt, &scene.materials, &[])
+        .expect("fits");
     let mut sys = DemSystem::new(scene.phys.clone());
     sys.insert(&order(parts));
     sys.prime();
@@ -64,23 +74,38 @@ fn digest_after(scene: &dembal::config::Scene, order: impl Fn(Vec<ParticleState>
     for _ in 0..steps {
         contacts = sys.step().expect("stable").forces.contacts;
     }
-    (sim::state_digest(&[sys.particles()]), sys.rebuilds, contacts)
+    (
+        sim::state_digest(&[sys.particles()]),
+        sys.rebuilds,
+        contacts,
+    )
 }
 
 #[test]
 fn forces_do_not_depend_on_memory_order() {
     let sc = drop_scene(&[]);
     let (a, _, contacts) = digest_after(&sc, |v| v, 20000);
-    assert!(contacts > 200, "the scene should be contact-rich, has {contacts} contacts");
-    let (b, _, _) = digest_after(&sc, |mut v| {
-        v.reverse();
-        v
-    }, 20000);
-    let (c, _, _) = digest_after(&sc, |mut v| {
-        // A fixed shuffle: interleave halves.
-        let h = v.split_off(v.len() / 2);
-        h.into_iter().zip(v).flat_map(|(x, y)| [x, y]).collect()
-    }, 20000);
+    assert!(
+        contacts > 200,
+        "the scene should be contact-rich, has {contacts} contacts"
+    );
+    let (b, _, _) = digest_after(
+        &sc,
+        |mut v| {
+            v.reverse();
+            v
+        },
+        20000,
+    );
+    let (c, _, _) = digest_after(
+        &sc,
+        |mut v| {
+            // A fixed shuffle: interleave halves.
+            let h = v.split_off(v.len() / 2);
+            h.into_iter().zip(v).flat_map(|(x, y)| [x, y]).collect()
+        },
+        20000,
+    );
     assert_eq!(a, b);
     assert_eq!(a, c);
 }
@@ -96,8 +121,14 @@ fn rebuild_timing_does_not_change_physics() {
         assert!(contacts > 200, "contact-rich: {contacts}");
         seen.push((skin, d, rebuilds));
     }
-    assert!(seen[1].2 > 2 * seen[0].2, "a thin skin must rebuild more often: {seen:?}");
-    assert!(seen.iter().all(|s| s.1 == seen[0].1), "digests differ: {seen:?}");
+    assert!(
+        seen[1].2 > 2 * seen[0].2,
+        "a thin skin must rebuild more often: {seen:?}"
+    );
+    assert!(
+        seen.iter().all(|s| s.1 == seen[0].1),
+        "digests differ: {seen:?}"
+    );
 }
 
 #[test]
@@ -129,7 +160,13 @@ radius = 0.001
 material = "m"
 "#;
     let sc = parse_scene("runaway.toml", text, &[]).unwrap();
-    let err = match sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }) {
+    let err = match sim::run(
+        &sc,
+        &SimOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    ) {
         Err(e) => e.to_string(),
         Ok(_) => panic!("the runaway check must trip"),
     };
@@ -169,27 +206,53 @@ radius = 0.001
 material = "m"
 "#;
     let sc = parse_scene("blowup.toml", text, &[]).unwrap();
-    assert!(sc.phys.dt > sc.limits.rayleigh_s, "the case must be over the Rayleigh limit");
-    match sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }) {
+    assert!(
+        sc.phys.dt > sc.limits.rayleigh_s,
+        "the case must be over the Rayleigh limit"
+    );
+    match sim::run(
+        &sc,
+        &SimOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    ) {
         Err(e) => {
             let msg = e.to_string();
-            assert!(msg.contains("numerical trouble") && msg.contains("particle ids"), "{msg}");
+            assert!(
+                msg.contains("numerical trouble") && msg.contains("particle ids"),
+                "{msg}"
+            );
         }
         Ok(out) => {
             // If it did not explode, energy must not have been created from nothing.
             let ke = out.summary.metrics["kinetic_energy_j"];
             let m = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * 1e-9;
-            assert!(ke <= 1.0001 * m, "energy grew without a report: {ke} J > {m} J");
+            assert!(
+                ke <= 1.0001 * m,
+                "energy grew without a report: {ke} J > {m} J"
+            );
         }
     }
 }
 
 #[test]
 fn packing_10k_ends_with_a_dense_core() {
-    let sc = dembal::config::load_scene(Path::new("experiments/scenes/packing-10k.toml"), &[]).unwrap();
-    let out = sim::run(&sc, &SimOptions { quiet: true, ..Default::default() }).unwrap();
+    let sc =
+        dembal::config::load_scene(Path::new("experiments/scenes/packing-10k.toml"), &[]).unwrap();
+    let out = sim::run(
+        &sc,
+        &SimOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let phi = out.summary.metrics["core_solid_fraction"];
-    println!("packing-10k core solid fraction {phi:.4}, {:.3e} particle-steps/s", out.summary.particle_steps_per_s);
+    println!(
+        "packing-10k core solid fraction {phi:.4}, {:.3e} particle-steps/s",
+        out.summary.particle_steps_per_s
+    );
     assert!((0.55..=0.64).contains(&phi), "core solid fraction {phi}");
     assert!(out.summary.metrics["max_overlap_over_d"] < 0.02);
 }

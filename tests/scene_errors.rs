@@ -35,7 +35,10 @@ fn error_of(text: &str, sets: &[&str]) -> String {
 }
 
 fn assert_names(msg: &str, parts: &[&str]) {
-    assert!(msg.starts_with("scene.toml"), "message should name the file: {msg}");
+    assert!(
+        msg.starts_with("scene.toml"),
+        "message should name the file: {msg}"
+    );
     for p in parts {
         assert!(msg.contains(p), "message should contain {p:?}: {msg}");
     }
@@ -48,8 +51,14 @@ fn the_base_scene_is_valid() {
 
 #[test]
 fn unknown_key_is_named_with_the_allowed_keys() {
-    let msg = error_of(&BASE.replace("friction = 0.3", "friction = 0.3\nfrction = 0.2"), &[]);
-    assert_names(&msg, &["materials.glass.frction", "expected one of", "friction"]);
+    let msg = error_of(
+        &BASE.replace("friction = 0.3", "friction = 0.3\nfrction = 0.2"),
+        &[],
+    );
+    assert_names(
+        &msg,
+        &["materials.glass.frction", "expected one of", "friction"],
+    );
 }
 
 #[test]
@@ -60,7 +69,10 @@ fn unknown_top_level_key_via_set() {
 
 #[test]
 fn wrong_type_names_the_key() {
-    let msg = error_of(&BASE.replace("density = 2500.0", "density = \"heavy\""), &[]);
+    let msg = error_of(
+        &BASE.replace("density = 2500.0", "density = \"heavy\""),
+        &[],
+    );
     assert_names(&msg, &["materials.glass.density", "invalid type"]);
 }
 
@@ -85,15 +97,35 @@ fn overlapping_explicit_particles_are_refused() {
 #[test]
 fn time_step_over_the_limit_is_refused_with_the_numbers() {
     let msg = error_of(BASE, &["dt=1e-4"]);
-    assert_names(&msg, &["`dt`", "Rayleigh time", "steps per contact", "allow_unsafe_dt"]);
+    assert_names(
+        &msg,
+        &[
+            "`dt`",
+            "Rayleigh time",
+            "steps per contact",
+            "allow_unsafe_dt",
+        ],
+    );
     // The explicit override lets it through.
-    parse_scene("scene.toml", BASE, &["dt=1e-4".into(), "allow_unsafe_dt=true".into()]).expect("override allows it");
+    parse_scene(
+        "scene.toml",
+        BASE,
+        &["dt=1e-4".into(), "allow_unsafe_dt=true".into()],
+    )
+    .expect("override allows it");
 }
 
 #[test]
 fn unknown_material_lists_the_defined_ones() {
     let msg = error_of(BASE, &["particles.0.material=\"steel\""]);
-    assert_names(&msg, &["particles[0].material", "unknown material \"steel\"", "glass"]);
+    assert_names(
+        &msg,
+        &[
+            "particles[0].material",
+            "unknown material \"steel\"",
+            "glass",
+        ],
+    );
 }
 
 #[test]

@@ -3,7 +3,8 @@
 //!
 //! `cargo run -p partitioners --release --example quality`
 //! (env: `DEMBAL_BENCH_N` grid cells per axis, default 100; `DEMBAL_BENCH_RUNS`, default 5;
-//! `DEMBAL_BENCH_KS` comma-separated part counts, default `8,64,512`).
+//! `DEMBAL_BENCH_KS` comma-separated part counts, default `8,64,512`; `DEMBAL_BENCH_NAMES`
+//! comma-separated partitioners, default all).
 
 #[path = "../benches/common/mod.rs"]
 mod common;

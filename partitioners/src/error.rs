@@ -44,6 +44,12 @@ pub enum PartitionError {
         /// The offending value.
         value: f64,
     },
+    /// The weights are finite but their sum overflows to infinity (scale them down).
+    #[error("the weights sum to infinity; scale them down (largest is {max})")]
+    WeightSumOverflow {
+        /// The largest weight.
+        max: f64,
+    },
     /// A cell centre has a NaN or infinite coordinate.
     #[error("centre of cell {index} is {value:?}; coordinates must be finite")]
     InvalidCentre {

@@ -46,9 +46,14 @@ pub fn cell_index(dims: [usize; 3], ijk: [usize; 3]) -> usize {
 }
 
 /// The centres of a `dims[0] x dims[1] x dims[2]` grid whose lowest corner is `origin` and whose
-/// cells measure `cell` along each axis, in cell-index order.
-pub fn grid_centres(dims: [usize; 3], origin: [f64; 3], cell: [f64; 3]) -> Vec<[f64; 3]> {
-    let n = dims[0] * dims[1] * dims[2];
+/// cells measure `cell` along each axis, in cell-index order. Fails with
+/// [`PartitionError::GridTooLarge`] if the cell count overflows `usize`.
+pub fn grid_centres(
+    dims: [usize; 3],
+    origin: [f64; 3],
+    cell: [f64; 3],
+) -> Result<Vec<[f64; 3]>, PartitionError> {
+    let n = cell_count(dims)?;
     let mut out = Vec::with_capacity(n);
     for k in 0..dims[2] {
         let z = origin[2] + (k as f64 + 0.5) * cell[2];
@@ -59,23 +64,28 @@ pub fn grid_centres(dims: [usize; 3], origin: [f64; 3], cell: [f64; 3]) -> Vec<[
             }
         }
     }
-    out
+    Ok(out)
+}
+
+fn cell_count(dims: [usize; 3]) -> Result<usize, PartitionError> {
+    dims[0]
+        .checked_mul(dims[1])
+        .and_then(|v| v.checked_mul(dims[2]))
+        .ok_or(PartitionError::GridTooLarge { dims })
 }
 
 /// The CSR adjacency graph of a `dims` grid with the given stencil (no periodicity: boundary
 /// cells have fewer neighbours). Fails with [`PartitionError::GridTooLarge`] if the cell or edge
 /// count overflows `usize`.
 pub fn grid_graph(dims: [usize; 3], stencil: Stencil) -> Result<CsrGraph, PartitionError> {
-    let too_large = PartitionError::GridTooLarge { dims };
-    let n = dims[0]
-        .checked_mul(dims[1])
-        .and_then(|v| v.checked_mul(dims[2]))
-        .ok_or_else(|| too_large.clone())?;
+    let n = cell_count(dims)?;
     let per_cell = match stencil {
         Stencil::Face6 => 6,
         Stencil::Full26 => 26,
     };
-    let max_edges = n.checked_mul(per_cell).ok_or(too_large)?;
+    let max_edges = n
+        .checked_mul(per_cell)
+        .ok_or(PartitionError::GridTooLarge { dims })?;
     // Offsets in x/y/z order of the flattened index, so each list comes out sorted.
     let offsets: Vec<[isize; 3]> = match stencil {
         Stencil::Face6 => vec![

@@ -47,7 +47,7 @@
 //! use partitioners::{by_name, grid, Problem};
 //!
 //! let dims = [8, 8, 8];
-//! let centres = grid::grid_centres(dims, [0.0; 3], [1.0; 3]);
+//! let centres = grid::grid_centres(dims, [0.0; 3], [1.0; 3]).unwrap();
 //! let weights = vec![1.0; centres.len()];
 //! let graph = grid::grid_graph(dims, grid::Stencil::Face6).unwrap();
 //! let problem = Problem::new(&centres, &weights, 4).with_graph(graph.as_graph());
@@ -69,10 +69,10 @@ pub mod sfc;
 
 use std::time::{Duration, Instant};
 
-pub use error::PartitionError;
-pub use grid::CsrGraph;
 #[cfg(feature = "metis")]
 pub use crate::metis::{Metis, MetisMethod};
+pub use error::PartitionError;
+pub use grid::CsrGraph;
 pub use rcb::Rcb;
 pub use sfc::{Curve, Sfc};
 
@@ -183,7 +183,8 @@ impl<'a> Problem<'a> {
     }
 
     /// Checks everything a partitioner relies on, in a fixed order (so one bad input always
-    /// gives the same error): part count, lengths, weights, centres, `parts <= cells`, and that
+    /// gives the same error): part count, lengths, weights (each, then their sum), centres,
+    /// `parts <= cells`, and that
     /// cell ids fit the `u32` part-id space.
     ///
     /// The graph is not checked here: it is large (6 to 26 entries a cell) and only METIS reads
@@ -203,17 +204,24 @@ impl<'a> Problem<'a> {
             check_len("previous", n, prev.len())?;
         }
         check_weights(self.weights)?;
+        if !self.weights.iter().sum::<f64>().is_finite() {
+            return Err(PartitionError::WeightSumOverflow {
+                max: self.weights.iter().cloned().fold(0.0, f64::max),
+            });
+        }
+        // Branch-free so it vectorises: `0 * x` is 0 for finite x and NaN for NaN or +-inf,
+        // and NaN survives the sum; plain comparisons compile to min/max instructions.
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
-        let mut finite = true;
+        let mut poison = [0.0f64; 3];
         for c in self.centres {
             for a in 0..3 {
-                finite &= c[a].is_finite();
-                lo[a] = lo[a].min(c[a]);
-                hi[a] = hi[a].max(c[a]);
+                poison[a] += 0.0 * c[a];
+                lo[a] = if c[a] < lo[a] { c[a] } else { lo[a] };
+                hi[a] = if c[a] > hi[a] { c[a] } else { hi[a] };
             }
         }
-        if !finite {
+        if poison.iter().any(|&p| p != 0.0) {
             let index = self
                 .centres
                 .iter()
@@ -344,8 +352,11 @@ pub trait Partitioner: Send + Sync {
     fn name(&self) -> &'static str;
 
     /// Partitions `problem`, writing one part id per cell into `out` (length `cells`).
-    fn partition(&self, problem: &Problem, out: &mut [u32])
-        -> Result<PartitionInfo, PartitionError>;
+    fn partition(
+        &self,
+        problem: &Problem,
+        out: &mut [u32],
+    ) -> Result<PartitionInfo, PartitionError>;
 }
 
 /// The shared tail of every partitioner: relabel to match the previous assignment, stamp time.

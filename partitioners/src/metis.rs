@@ -5,7 +5,9 @@
 //! the `metis` crate) and wraps its error codes. It also repairs the rare empty part METIS may
 //! leave, because the rest of the project relies on every rank owning a cell.
 //!
-//! Only compiled with the `metis` cargo feature (on by default).
+//! Only compiled with the `metis` cargo feature (on by default). Calls into METIS are
+//! serialised by a process-wide mutex: METIS's random generator is global C state, and
+//! concurrent calls would make each other's results depend on timing.
 //!
 //! # Weights
 //!
@@ -18,12 +20,16 @@
 //! not free. Cells of weight exactly 0 stay 0 (METIS accepts them and places them for the cut
 //! alone). If every weight is 0, unit weights are used (balance cell counts).
 
+use std::sync::Mutex;
 use std::time::Instant;
 
 use ::metis as m;
 use m::Idx;
 
 use crate::{finish, single_part, Detail, PartitionError, PartitionInfo, Partitioner, Problem};
+
+/// Serialises calls into the C library (see [`Metis::partition`]'s comment on GKlib's RNG).
+static METIS_LOCK: Mutex<()> = Mutex::new(());
 
 /// Which METIS algorithm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -106,9 +112,16 @@ impl Partitioner for Metis {
             g = g.set_option(m::option::UFactor(u));
         }
         let mut part: Vec<Idx> = vec![0; n];
-        let edge_cut = match self.method {
-            MetisMethod::Kway => g.part_kway(&mut part),
-            MetisMethod::Recursive => g.part_recursive(&mut part),
+        let edge_cut = {
+            // METIS seeds and draws from one process-global random generator (GKlib's), so two
+            // calls running at once perturb each other's draws: results then depend on thread
+            // timing. One call at a time keeps "same input, same output" (regression: the test
+            // suite's parallel threads made metis-kway differ between two identical calls).
+            let _guard = METIS_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+            match self.method {
+                MetisMethod::Kway => g.part_kway(&mut part),
+                MetisMethod::Recursive => g.part_recursive(&mut part),
+            }
         }
         .map_err(|e| PartitionError::Metis {
             message: e.to_string(),
@@ -140,7 +153,7 @@ impl Partitioner for Metis {
 fn integer_weights(weights: &[f64]) -> Result<(Vec<Idx>, f64), PartitionError> {
     let max = weights.iter().cloned().fold(0.0, f64::max);
     let total: f64 = weights.iter().sum();
-    if !(max > 0.0) {
+    if max == 0.0 {
         return Ok((vec![1; weights.len()], 0.0));
     }
     let scale = (1e6 / max).min((1u64 << 28) as f64 / total);
@@ -258,4 +271,33 @@ fn repair_empty_parts(out: &mut [u32], weights: &[f64], k: usize) -> (usize, usi
         }
     }
     (empty.len(), moved)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_weights_keep_light_cells_nonzero_and_sums_small() {
+        let (v, scale) = integer_weights(&[0.0, 1e-9, 0.5, 1.0]).unwrap();
+        assert_eq!(v, vec![0, 1, 500_000, 1_000_000]);
+        assert_eq!(scale, 1e6);
+        // A million equal cells: the sum budget (2^28), not the 1e6 cap, sets the scale.
+        let (v, _) = integer_weights(&vec![3.0; 1_000_000]).unwrap();
+        assert_eq!(v[0], 268);
+        // All zero: unit weights.
+        assert_eq!(integer_weights(&[0.0; 3]).unwrap().0, vec![1, 1, 1]);
+    }
+
+    #[test]
+    fn empty_parts_get_the_lightest_cell_of_the_largest_part() {
+        let mut out = vec![0, 0, 0, 1, 1];
+        let w = [3.0, 1.0, 2.0, 1.0, 1.0];
+        assert_eq!(repair_empty_parts(&mut out, &w, 4), (2, 2));
+        // Part 0 (3 cells) gives cell 1 (weight 1) to part 2; then parts 0 and 1 have two
+        // cells each and part 0 is heavier, so it gives cell 2 to part 3.
+        assert_eq!(out, vec![0, 2, 3, 1, 1]);
+        let mut full = vec![0, 1, 2];
+        assert_eq!(repair_empty_parts(&mut full, &[1.0; 3], 3), (0, 0));
+    }
 }

@@ -27,6 +27,7 @@ fn check_ids(what: &'static str, parts: &[u32], k: usize) -> Result<(), Partitio
 pub fn part_weights(parts: &[u32], weights: &[f64], k: usize) -> Result<Vec<f64>, PartitionError> {
     check_len("weights", parts.len(), weights.len())?;
     check_ids("parts", parts, k)?;
+    crate::check_weights(weights)?;
     let mut sums = vec![0.0; k];
     for (&p, &w) in parts.iter().zip(weights) {
         sums[p as usize] += w;
@@ -52,7 +53,7 @@ pub fn imbalance(parts: &[u32], weights: &[f64], k: usize) -> Result<f64, Partit
     }
     let sums = part_weights(parts, weights, k)?;
     let total: f64 = sums.iter().sum();
-    if !(total > 0.0) {
+    if total == 0.0 {
         return Ok(1.0);
     }
     let max = sums.iter().cloned().fold(0.0, f64::max);

@@ -14,7 +14,9 @@
 
 use std::time::Instant;
 
-use crate::{finish, single_part, with_scratch, Detail, PartitionError, PartitionInfo, Partitioner, Problem};
+use crate::{
+    finish, single_part, with_scratch, Detail, PartitionError, PartitionInfo, Partitioner, Problem,
+};
 
 /// Recursive coordinate bisection partitioner (registry name `rcb`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -48,7 +50,8 @@ impl Partitioner for Rcb {
         if k == 1 {
             return Ok(single_part(self.name(), start, out));
         }
-        let zero_weight_fallback = !(problem.weights.iter().sum::<f64>() > 0.0);
+        // Validated weights are >= 0, so their sum is 0 only if every weight is.
+        let zero_weight_fallback = problem.weights.iter().sum::<f64>() == 0.0;
         let mut levels = 0;
         with_scratch(&ITEMS, |items| {
             quantise(items, problem, bbox, zero_weight_fallback);
@@ -91,14 +94,7 @@ fn quantise(items: &mut Vec<Item>, problem: &Problem, bbox: [[f64; 3]; 2], unit_
 }
 
 /// Splits `items` into `k` parts numbered from `first`.
-fn bisect(
-    items: &mut [Item],
-    k: usize,
-    first: u32,
-    depth: u32,
-    levels: &mut u32,
-    out: &mut [u32],
-) {
+fn bisect(items: &mut [Item], k: usize, first: u32, depth: u32, levels: &mut u32, out: &mut [u32]) {
     *levels = (*levels).max(depth);
     if k == 1 {
         for it in items.iter() {

@@ -15,7 +15,9 @@
 
 use std::time::Instant;
 
-use crate::{finish, single_part, with_scratch, Detail, PartitionError, PartitionInfo, Partitioner, Problem};
+use crate::{
+    finish, single_part, with_scratch, Detail, PartitionError, PartitionInfo, Partitioner, Problem,
+};
 
 /// Bits per axis of the quantised centres: 3 x 21 = 63 bits fit one `u64` key.
 pub const BITS: u32 = 21;
@@ -39,7 +41,7 @@ pub struct Sfc {
 }
 
 thread_local! {
-    static KEYS: std::cell::Cell<Vec<u128>> = const { std::cell::Cell::new(Vec::new()) };
+    static KEYS: std::cell::Cell<Vec<u64>> = const { std::cell::Cell::new(Vec::new()) };
     static PREFIX: std::cell::Cell<Vec<f64>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
@@ -63,20 +65,20 @@ impl Partitioner for Sfc {
             return Ok(single_part(self.name(), start, out));
         }
         let zero_weight_fallback = with_scratch(&KEYS, |keys| {
-            fill_keys(keys, problem.centres, bbox, self.curve);
-            keys.sort_unstable();
+            let idx_bits = sorted_keys(keys, problem.centres, bbox, self.curve);
+            let mask = (1u64 << idx_bits) - 1;
             with_scratch(&PREFIX, |prefix| {
                 prefix.reserve(keys.len() + 1);
                 prefix.push(0.0);
                 let mut acc = 0.0;
                 for &key in keys.iter() {
-                    acc += problem.weights[key as u32 as usize];
+                    acc += problem.weights[(key & mask) as usize];
                     prefix.push(acc);
                 }
                 let (bounds, zero) = cut_prefix(prefix, k);
                 for (part, w) in bounds.windows(2).enumerate() {
                     for &key in &keys[w[0]..w[1]] {
-                        out[key as u32 as usize] = part as u32;
+                        out[(key & mask) as usize] = part as u32;
                     }
                 }
                 zero
@@ -116,13 +118,14 @@ pub fn morton_key(q: [u32; 3]) -> u64 {
 }
 
 /// The Hilbert key of quantised coordinates on a `2^bits` grid (`1 <= bits <= 21`), in
-/// `0..8^bits`; consecutive keys belong to face-neighbouring points.
+/// `0..8^bits`; consecutive keys belong to face-neighbouring points. `bits` outside `1..=21` is
+/// clamped into it.
 ///
 /// Skilling's `AxestoTranspose` turns the coordinates into the "transposed" Hilbert index in
 /// place, whose bits interleaved (axis 0 most significant) are the index.
 #[inline]
 pub fn hilbert_key(q: [u32; 3], bits: u32) -> u64 {
-    debug_assert!((1..=BITS).contains(&bits));
+    let bits = bits.clamp(1, BITS);
     let mask = (1u32 << bits) - 1;
     let mut x = [q[0] & mask, q[1] & mask, q[2] & mask];
     let m = 1u32 << (bits - 1);
@@ -171,52 +174,135 @@ pub fn curve_order(centres: &[[f64; 3]], curve: Curve) -> Vec<u32> {
         }
     }
     let mut keys = Vec::with_capacity(centres.len());
-    fill_keys(&mut keys, centres, [lo, hi], curve);
-    keys.sort_unstable();
-    keys.into_iter().map(|k| k as u32).collect()
+    let idx_bits = sorted_keys(&mut keys, centres, [lo, hi], curve);
+    let mask = (1u64 << idx_bits) - 1;
+    keys.into_iter().map(|k| (k & mask) as u32).collect()
 }
 
-/// Appends the curve key of every cell to `keys`, packed as `key << 32 | cell`.
+/// Maps centres into the 21-bit octree of the bounding cube.
+struct Quantiser {
+    lo: [f64; 3],
+    scale: f64,
+}
+
+impl Quantiser {
+    fn new(bbox: [[f64; 3]; 2]) -> Self {
+        let [lo, hi] = bbox;
+        let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        // A single point (or no cell) gives extent 0: every key is 0 and the index decides.
+        let scale = if extent > 0.0 {
+            (1u64 << BITS) as f64 / extent
+        } else {
+            0.0
+        };
+        Quantiser { lo, scale }
+    }
+
+    #[inline]
+    fn axis(&self, c: &[f64; 3], a: usize) -> u32 {
+        // `as u32` saturates; the max corner lands exactly on 2^21 and is clamped into the tree.
+        (((c[a] - self.lo[a]) * self.scale) as u32).min((1 << BITS) - 1)
+    }
+
+    fn key(&self, c: &[f64; 3], curve: Curve) -> u64 {
+        let q = [0, 1, 2].map(|a| self.axis(c, a));
+        match curve {
+            Curve::Morton => morton_key(q),
+            Curve::Hilbert => hilbert_key(q, BITS),
+        }
+    }
+}
+
+/// Fills `keys` with the cells sorted by curve key, then cell index, each packed as
+/// `truncated key << idx_bits | cell`, and returns `idx_bits` (the cell is `k & (2^idx_bits - 1)`).
 ///
-/// The packing makes keys distinct, so the unstable sort that follows is deterministic and
-/// breaks ties by cell index. Measured on 1e6 cells, pdqsort on u128 is as fast as an LSD radix
-/// sort of (u64, u32) pairs here (both ~25 ms, memory bound) and much simpler.
-fn fill_keys(keys: &mut Vec<u128>, centres: &[[f64; 3]], bbox: [[f64; 3]; 2], curve: Curve) {
-    let [lo, hi] = bbox;
-    let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
-    // A single point (or no cell) gives extent 0: every key is 0 and the index decides.
-    let scale = if extent > 0.0 {
-        (1u64 << BITS) as f64 / extent
-    } else {
-        0.0
-    };
-    let top = (1u32 << BITS) - 1;
-    // `as u32` saturates; the max corner lands exactly on 2^21 and is clamped into the tree.
-    let quant = |c: &[f64; 3], a: usize| (((c[a] - lo[a]) * scale) as u32).min(top);
-    keys.reserve(centres.len());
+/// Why packed into a `u64`: sorting 1e6 `u64` takes ~17 ms here against ~27 ms for `u128`
+/// (`key << 32 | cell`) and the arrays after it are half the size. The price is that the key
+/// keeps only its top `64 - idx_bits` bits (44 at a million cells: octree level 14, far finer
+/// than any cell grid this crate sees); runs of cells whose truncated keys collide are re-sorted
+/// by their full 63-bit key, so the order is exactly that of the full key in every case. (An LSD
+/// radix sort of `(key, cell)` pairs was tried too: no faster here, the sort is memory bound.)
+fn sorted_keys(
+    keys: &mut Vec<u64>,
+    centres: &[[f64; 3]],
+    bbox: [[f64; 3]; 2],
+    curve: Curve,
+) -> u32 {
+    let n = centres.len();
+    let idx_bits = (usize::BITS - n.saturating_sub(1).leading_zeros()).max(1);
+    let keep = 64 - idx_bits;
+    let drop = (3 * BITS).saturating_sub(keep); // low key bits lost to the index
+    let quant = Quantiser::new(bbox);
+    let transpose = block_transform();
+    keys.reserve(n);
     const BLOCK: usize = 64;
     let mut x = [[0u32; BLOCK]; 3];
     for (b, chunk) in centres.chunks(BLOCK).enumerate() {
         let m = chunk.len();
         for (j, c) in chunk.iter().enumerate() {
-            for a in 0..3 {
-                x[a][j] = quant(c, a);
+            for (a, xa) in x.iter_mut().enumerate() {
+                xa[j] = quant.axis(c, a);
             }
         }
         if curve == Curve::Hilbert {
-            hilbert_transpose_block(&mut x, m);
+            transpose(&mut x, m);
         }
-        for j in 0..m {
-            let key = interleave([x[0][j], x[1][j], x[2][j]]);
-            keys.push(((key as u128) << 32) | (b * BLOCK + j) as u128);
+        let [x0, x1, x2] = &x;
+        for (j, ((&a, &b1), &c)) in x0[..m].iter().zip(&x1[..m]).zip(&x2[..m]).enumerate() {
+            let key = interleave([a, b1, c]) >> drop;
+            keys.push((key << idx_bits) | (b * BLOCK + j) as u64);
         }
     }
+    keys.sort_unstable();
+    if drop > 0 {
+        let mask = (1u64 << idx_bits) - 1;
+        let mut i = 0;
+        while i < n {
+            let head = keys[i] >> idx_bits;
+            let mut j = i + 1;
+            while j < n && keys[j] >> idx_bits == head {
+                j += 1;
+            }
+            if j - i > 1 {
+                keys[i..j].sort_by_cached_key(|&k| {
+                    let cell = k & mask;
+                    (quant.key(&centres[cell as usize], curve), cell)
+                });
+            }
+            i = j;
+        }
+    }
+    idx_bits
+}
+
+type BlockFn = fn(&mut [[u32; 64]; 3], usize);
+
+/// The Hilbert block transform for this CPU: the same code compiled for AVX2 (8 lanes) when the
+/// CPU has it, else for the x86-64 baseline (SSE2, 4 lanes); about 2x on the transform.
+fn block_transform() -> BlockFn {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return |x, m| {
+                // SAFETY: only reached after detecting AVX2 on this CPU.
+                unsafe { hilbert_transpose_block_avx2(x, m) }
+            };
+        }
+    }
+    hilbert_transpose_block::<64>
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn hilbert_transpose_block_avx2(x: &mut [[u32; 64]; 3], m: usize) {
+    hilbert_transpose_block(x, m)
 }
 
 /// Skilling's `AxestoTranspose` (21 bits, 3 axes) on a block of coordinates, branch-free and
 /// lane by lane so the compiler vectorises it: the branchy scalar version mispredicts about
 /// half its 60 branches per key and is ~5x slower on a million cells. Same result as
 /// [`hilbert_key`] before interleaving.
+#[inline(always)]
 fn hilbert_transpose_block<const B: usize>(x: &mut [[u32; B]; 3], m: usize) {
     let [x0, x1, x2] = x;
     let (x0, x1, x2) = (&mut x0[..m], &mut x1[..m], &mut x2[..m]);
@@ -255,6 +341,45 @@ fn hilbert_transpose_block<const B: usize>(x: &mut [[u32; B]; 3], m: usize) {
     }
 }
 
+/// The smallest bottleneck (heaviest chunk) over all cuts of the prefix sums into `k`
+/// contiguous chunks, to a relative 1e-9, slightly rounded up so it is always feasible:
+/// bisection on the bottleneck with the greedy probe of chains-on-chains partitioning,
+/// O(k log n) a probe.
+fn optimal_bottleneck(prefix: &[f64], k: usize) -> f64 {
+    let n = prefix.len() - 1;
+    let total = prefix[n];
+    let feasible = |cap: f64| {
+        let mut s = 0;
+        for _ in 0..k {
+            s += prefix[s..].partition_point(|&p| p - prefix[s] <= cap) - 1;
+            if s == n {
+                return true;
+            }
+        }
+        false
+    };
+    let heaviest = prefix.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    let mut lo = (total / k as f64).max(heaviest);
+    if feasible(lo) {
+        return lo;
+    }
+    // Greedy filling to W/k then one more cell never exceeds W/k + heaviest: a tight bracket,
+    // so ~20 probes reach 1e-9 (each probe is k binary searches that miss the cache).
+    let mut hi = (total / k as f64 + heaviest).min(total);
+    if !feasible(hi) {
+        hi = total;
+    }
+    while hi - lo > 1e-9 * lo {
+        let mid = 0.5 * (lo + hi);
+        if feasible(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
 /// Cuts a sequence of weights into `k` contiguous non-empty chunks of nearly equal weight.
 ///
 /// Returns `k + 1` bounds: chunk `j` is `bounds[j]..bounds[j + 1]`. Requires
@@ -269,6 +394,13 @@ fn hilbert_transpose_block<const B: usize>(x: &mut [[u32; B]; 3], m: usize) {
 /// make a very heavy cell end up alone in its chunk instead of dragging a neighbour's share in;
 /// with smooth weights it is the nearest-boundary rule of p4est. Each cut is kept inside
 /// `[previous + 1, n - (k - j)]`, so no chunk is empty.
+///
+/// Greedy cuts alone can still be fooled by a heavy cell a little after a target (the chunk
+/// before it stops short, the one with it then carries extra cells). So the optimal bottleneck
+/// `B*` (the least possible heaviest chunk) is computed first, by bisection with the classic
+/// greedy probe, and every cut is confined to the corridor where the chunk stays `<= B*` and the
+/// rest still fits in the remaining chunks at `<= B*`. The heaviest chunk is therefore optimal
+/// (to 1e-9), and with smooth weights the corridor is wide and the cuts are the greedy ones.
 pub fn chunk_bounds(weights: &[f64], k: usize) -> Vec<usize> {
     chunk_bounds_inner(weights, k).0
 }
@@ -288,7 +420,7 @@ fn chunk_bounds_inner(weights: &[f64], k: usize) -> (Vec<usize>, bool) {
 /// entries); replaces them by counts if they sum to zero. Returns the bounds and that flag.
 fn cut_prefix(prefix: &mut [f64], k: usize) -> (Vec<usize>, bool) {
     let n = prefix.len() - 1;
-    let zero = !(prefix[n] > 0.0);
+    let zero = prefix[n] == 0.0; // weights are >= 0
     if zero {
         for (i, p) in prefix.iter_mut().enumerate() {
             *p = i as f64;
@@ -301,12 +433,30 @@ fn cut_prefix(prefix: &mut [f64], k: usize) -> (Vec<usize>, bool) {
     if k == 0 || k > n {
         return (bounds, zero);
     }
+    // Feasibility corridor from the optimal bottleneck (see [`chunk_bounds`]): `reach[m]` is the
+    // first index from which the suffix fits in `m` chunks of weight <= cap.
+    let cap = optimal_bottleneck(prefix, k);
+    let fits = |from: usize, to: usize| prefix[to] - prefix[from] <= cap;
+    let mut reach = vec![n; k + 1];
+    for m in 1..=k {
+        let end = reach[m - 1];
+        // First s with prefix[end] - prefix[s] <= cap, leaving at least one cell per chunk.
+        let s = prefix[..end].partition_point(|&p| prefix[end] - p > cap);
+        reach[m] = s.min(end.saturating_sub(1));
+    }
     for j in 1..k {
         let start = bounds[j - 1];
         let left = (k - j + 1) as f64; // chunks still to fill, this one included
         let after = (k - j) as f64; // chunks after this one
         let target = prefix[start] + (total - prefix[start]) / left;
-        let (lo, hi) = (start + 1, n - (k - j));
+        let (mut lo, mut hi) = (start + 1, n - (k - j));
+        // Stay where the optimal bottleneck is still reachable; a float edge case that empties
+        // the corridor falls back to the plain count bounds.
+        let furthest = start + prefix[start..].partition_point(|&p| p - prefix[start] <= cap) - 1;
+        let (clo, chi) = (lo.max(reach[k - j]), hi.min(furthest));
+        if clo <= chi && fits(start, clo) {
+            (lo, hi) = (clo, chi);
+        }
         let c = lo + prefix[lo..=hi].partition_point(|&p| p < target);
         let cost = |b: usize| (prefix[b] - prefix[start]).max((total - prefix[b]) / after);
         let below = (c - 1).clamp(lo, hi);
@@ -326,6 +476,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // lanes and axes indexed as the transform sees them
     fn block_transpose_matches_scalar_hilbert() {
         let mut state = 7u64;
         let mut x = [[0u32; 64]; 3];
@@ -333,15 +484,23 @@ mod tests {
         for j in 0..64 {
             let mut c = [0u32; 3];
             for a in 0..3 {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 c[a] = ((state >> 33) as u32) & ((1 << BITS) - 1);
                 x[a][j] = c[a];
             }
             q.push(c);
         }
+        let mut y = x;
         hilbert_transpose_block(&mut x, 64);
+        block_transform()(&mut y, 64); // the AVX2 build where the CPU has it
+        assert_eq!(x, y);
         for (j, c) in q.iter().enumerate() {
-            assert_eq!(interleave([x[0][j], x[1][j], x[2][j]]), hilbert_key(*c, BITS));
+            assert_eq!(
+                interleave([x[0][j], x[1][j], x[2][j]]),
+                hilbert_key(*c, BITS)
+            );
         }
     }
 }

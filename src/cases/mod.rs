@@ -5,14 +5,18 @@
 pub mod packing;
 
 use crate::config::scene::CaseKind;
-use crate::dem::{system::kinetic_energy, Particles, Store};
 use crate::dem::walls::Wall;
+use crate::dem::{system::kinetic_energy, Particles, Store};
 use std::collections::BTreeMap;
 
 pub type Metrics = BTreeMap<String, f64>;
 
 /// Overlap statistics and coordination over the store's touching contacts.
-pub fn contact_metrics(store: &Store, walls: &[Wall], frames: &[crate::dem::walls::WallFrame]) -> Metrics {
+pub fn contact_metrics(
+    store: &Store,
+    walls: &[Wall],
+    frames: &[crate::dem::walls::WallFrame],
+) -> Metrics {
     let p = &store.p;
     let c = &store.contacts;
     let mut sum = 0.0;
@@ -32,7 +36,9 @@ pub fn contact_metrics(store: &Store, walls: &[Wall], frames: &[crate::dem::wall
         }
     }
     for i in 0..p.n_owned {
-        for k in c.wall_start.get(i).copied().unwrap_or(0) as usize..c.wall_start.get(i + 1).copied().unwrap_or(0) as usize {
+        for k in c.wall_start.get(i).copied().unwrap_or(0) as usize
+            ..c.wall_start.get(i + 1).copied().unwrap_or(0) as usize
+        {
             let w = c.wall[k] as usize;
             if let Some(wc) = walls[w].contact(&frames[w], &p.pos[i], p.radius[i]) {
                 let r = wc.delta_n / (2.0 * p.radius[i]);
@@ -43,16 +49,32 @@ pub fn contact_metrics(store: &Store, walls: &[Wall], frames: &[crate::dem::wall
         }
     }
     let mut m = Metrics::new();
-    m.insert("mean_overlap_over_d".into(), if n > 0 { sum / n as f64 } else { 0.0 });
+    m.insert(
+        "mean_overlap_over_d".into(),
+        if n > 0 { sum / n as f64 } else { 0.0 },
+    );
     m.insert("max_overlap_over_d".into(), max);
     m.insert("contacts".into(), pp as f64);
-    m.insert("coordination_number".into(), if p.n_owned > 0 { 2.0 * pp as f64 / p.n_owned as f64 } else { 0.0 });
+    m.insert(
+        "coordination_number".into(),
+        if p.n_owned > 0 {
+            2.0 * pp as f64 / p.n_owned as f64
+        } else {
+            0.0
+        },
+    );
     m.insert("kinetic_energy_j".into(), kinetic_energy(p));
     m
 }
 
 /// All metrics of a scene's final state.
-pub fn metrics(case: CaseKind, store: &Store, walls: &[Wall], frames: &[crate::dem::walls::WallFrame], bounds: (crate::dem::V3, crate::dem::V3)) -> Metrics {
+pub fn metrics(
+    case: CaseKind,
+    store: &Store,
+    walls: &[Wall],
+    frames: &[crate::dem::walls::WallFrame],
+    bounds: (crate::dem::V3, crate::dem::V3),
+) -> Metrics {
     let mut m = contact_metrics(store, walls, frames);
     if case == CaseKind::Packing {
         m.extend(packing::metrics(&store.p, bounds));

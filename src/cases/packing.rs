@@ -28,10 +28,17 @@ pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
         slab[k] += 4.0 / 3.0 * std::f64::consts::PI * p.radius[i].powi(3);
     }
     let densest = slab.iter().copied().fold(0.0, f64::max);
-    let top_slab = slab.iter().position(|&v| v < 0.5 * densest).unwrap_or(nslab);
+    let top_slab = slab
+        .iter()
+        .position(|&v| v < 0.5 * densest)
+        .unwrap_or(nslab);
     let top = z0 + top_slab as f64 * d;
     let margin = CORE_MARGIN_DIAMETERS * d;
-    let lo = V3::new(bounds.0.x + margin, bounds.0.y + margin, bounds.0.z + margin);
+    let lo = V3::new(
+        bounds.0.x + margin,
+        bounds.0.y + margin,
+        bounds.0.z + margin,
+    );
     let hi = V3::new(bounds.1.x - margin, bounds.1.y - margin, top - margin);
     m.insert("bed_height_m".into(), top - bounds.0.z);
     if (0..3).any(|k| hi[k] <= lo[k]) {
@@ -50,7 +57,12 @@ pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
     for iz in 0..counts[2] {
         for iy in 0..counts[1] {
             for ix in 0..counts[0] {
-                let q = lo + V3::new((ix as f64 + 0.5) * h, (iy as f64 + 0.5) * h, (iz as f64 + 0.5) * h);
+                let q = lo
+                    + V3::new(
+                        (ix as f64 + 0.5) * h,
+                        (iy as f64 + 0.5) * h,
+                        (iz as f64 + 0.5) * h,
+                    );
                 total += 1;
                 let c = grid.coords(&q);
                 let mut hit = false;
@@ -70,7 +82,10 @@ pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
             }
         }
     }
-    m.insert("core_solid_fraction".into(), inside as f64 / total.max(1) as f64);
+    m.insert(
+        "core_solid_fraction".into(),
+        inside as f64 / total.max(1) as f64,
+    );
     m.insert("core_samples".into(), total as f64);
     m
 }

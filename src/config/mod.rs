@@ -32,18 +32,27 @@ impl std::error::Error for ConfigError {}
 
 /// Deserializes a TOML value into a raw struct, turning serde's error into one that names the
 /// dotted path of the offending key.
-pub fn from_value<T: serde::de::DeserializeOwned>(file: &str, v: toml::Value) -> Result<T, ConfigError> {
+pub fn from_value<T: serde::de::DeserializeOwned>(
+    file: &str,
+    v: toml::Value,
+) -> Result<T, ConfigError> {
     serde_path_to_error::deserialize(v).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner().to_string();
         // serde reports an unknown key at the path of its parent table; name the key itself.
         let key = match unknown_field(&inner) {
             Some(k) if path == "." || path.is_empty() => k.to_string(),
+            // Newer serde_path_to_error versions already end the path with the unknown key.
+            Some(k) if path == k || path.ends_with(&format!(".{k}")) => path,
             Some(k) => format!("{path}.{k}"),
             None if path == "." => String::new(),
             None => path,
         };
-        ConfigError { file: file.to_string(), key, message: inner.trim().to_string() }
+        ConfigError {
+            file: file.to_string(),
+            key,
+            message: inner.trim().to_string(),
+        }
     })
 }
 

@@ -6,7 +6,9 @@ use super::ConfigError;
 /// Parses `a.b.c=value`; the value is read as TOML (number, bool, array, inline table, quoted
 /// string) and taken as a bare string when it is none of those.
 pub fn parse(arg: &str) -> Result<(String, toml::Value), String> {
-    let (k, v) = arg.split_once('=').ok_or_else(|| format!("--set {arg:?}: expected key=value"))?;
+    let (k, v) = arg
+        .split_once('=')
+        .ok_or_else(|| format!("--set {arg:?}: expected key=value"))?;
     let k = k.trim();
     if k.is_empty() {
         return Err(format!("--set {arg:?}: empty key"));
@@ -20,8 +22,17 @@ pub fn parse(arg: &str) -> Result<(String, toml::Value), String> {
 }
 
 /// Sets `key` (dotted; numeric segments index arrays) in `doc`, creating missing tables.
-pub fn apply(file: &str, doc: &mut toml::Value, key: &str, value: toml::Value) -> Result<(), ConfigError> {
-    let err = |m: String| ConfigError { file: file.to_string(), key: key.to_string(), message: m };
+pub fn apply(
+    file: &str,
+    doc: &mut toml::Value,
+    key: &str,
+    value: toml::Value,
+) -> Result<(), ConfigError> {
+    let err = |m: String| ConfigError {
+        file: file.to_string(),
+        key: key.to_string(),
+        message: m,
+    };
     let parts: Vec<&str> = key.split('.').collect();
     let mut cur = doc;
     for (n, part) in parts.iter().enumerate() {
@@ -32,14 +43,17 @@ pub fn apply(file: &str, doc: &mut toml::Value, key: &str, value: toml::Value) -
                     t.insert(part.to_string(), value);
                     return Ok(());
                 }
-                t.entry(part.to_string()).or_insert_with(|| toml::Value::Table(Default::default()))
+                t.entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(Default::default()))
             }
             toml::Value::Array(a) => {
                 let i: usize = part
                     .parse()
                     .map_err(|_| err(format!("`{part}` indexes an array; use a number")))?;
                 let len = a.len();
-                let slot = a.get_mut(i).ok_or_else(|| err(format!("index {i} out of range (array has {len})")))?;
+                let slot = a
+                    .get_mut(i)
+                    .ok_or_else(|| err(format!("index {i} out of range (array has {len})")))?;
                 if last {
                     *slot = value;
                     return Ok(());
@@ -55,7 +69,11 @@ pub fn apply(file: &str, doc: &mut toml::Value, key: &str, value: toml::Value) -
 /// Applies a list of `key=value` strings.
 pub fn apply_all(file: &str, doc: &mut toml::Value, sets: &[String]) -> Result<(), ConfigError> {
     for s in sets {
-        let (k, v) = parse(s).map_err(|m| ConfigError { file: file.to_string(), key: String::new(), message: m })?;
+        let (k, v) = parse(s).map_err(|m| ConfigError {
+            file: file.to_string(),
+            key: String::new(),
+            message: m,
+        })?;
         apply(file, doc, &k, v)?;
     }
     Ok(())

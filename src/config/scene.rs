@@ -4,8 +4,8 @@
 use super::{from_value, overrides, ConfigError};
 use crate::balance::{Scheme, WeightModel, Weights};
 use crate::dem::insertion::InsertionPlan;
-use crate::dem::neighbour::CellGrid;
 use crate::dem::material::{Material, PairTable, RollingLaw};
+use crate::dem::neighbour::CellGrid;
 use crate::dem::particles::{ParticleState, V3};
 use crate::dem::stability::{hertz_duration, rayleigh_time, StepLimits};
 use crate::dem::walls::{box_planes, Motion, Shape, Wall};
@@ -237,7 +237,10 @@ fn resolve_balance(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Balanc
         return Err(c.err("balance.ranks", format!("= {ranks}: must be at least 1")));
     }
     let ranks = ranks as usize;
-    let partitioner = raw.partitioner.clone().unwrap_or_else(|| DEFAULT_PARTITIONER.to_string());
+    let partitioner = raw
+        .partitioner
+        .clone()
+        .unwrap_or_else(|| DEFAULT_PARTITIONER.to_string());
     if let Err(e) = partitioners::by_name(&partitioner) {
         return Err(c.err("balance.partitioner", e.to_string()));
     }
@@ -257,31 +260,52 @@ fn resolve_balance(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Balanc
     };
     let cells = CellGrid::new(phys.bounds.0, phys.bounds.1, cell_size).n_cells();
     if ranks > cells {
-        return Err(c.err("balance.ranks", format!("= {ranks}: more ranks than background cells ({cells})")));
+        return Err(c.err(
+            "balance.ranks",
+            format!("= {ranks}: more ranks than background cells ({cells})"),
+        ));
     }
-    let model = match raw.weight.as_deref().unwrap_or("linear") {
-        w => WeightModel::parse(w).ok_or_else(|| {
-            c.err("balance.weight", format!("unknown weight model \"{w}\"; allowed: {}", WeightModel::NAMES.join(", ")))
-        })?,
-    };
+    let w = raw.weight.as_deref().unwrap_or("linear");
+    let model = WeightModel::parse(w).ok_or_else(|| {
+        c.err(
+            "balance.weight",
+            format!(
+                "unknown weight model \"{w}\"; allowed: {}",
+                WeightModel::NAMES.join(", ")
+            ),
+        )
+    })?;
     let alpha = raw.alpha.unwrap_or(DEFAULT_ALPHA);
     let beta = raw.beta.unwrap_or(DEFAULT_BETA);
     c.non_negative("balance.alpha", alpha)?;
     c.non_negative("balance.beta", beta)?;
     if alpha + beta <= 0.0 {
-        return Err(c.err("balance.alpha", "alpha and beta are both 0: every cell would weigh nothing"));
+        return Err(c.err(
+            "balance.alpha",
+            "alpha and beta are both 0: every cell would weigh nothing",
+        ));
     }
     // Keys a scheme does not use are accepted and ignored, so an experiment matrix can vary
     // `scheme` over a scene that sets `every`, `at` and `threshold` once.
     let scheme = match raw.scheme.as_deref().unwrap_or("none") {
         "none" => Scheme::None,
         "once" => {
-            let at = raw.at.ok_or_else(|| c.err("balance.at", "scheme \"once\" needs `at` (simulated seconds)"))?;
+            let at = raw.at.ok_or_else(|| {
+                c.err(
+                    "balance.at",
+                    "scheme \"once\" needs `at` (simulated seconds)",
+                )
+            })?;
             c.non_negative("balance.at", at)?;
             Scheme::Once { at }
         }
         s @ ("frequent" | "dynamic") => {
-            let every = raw.every.ok_or_else(|| c.err("balance.every", format!("scheme \"{s}\" needs `every` (simulated seconds)")))?;
+            let every = raw.every.ok_or_else(|| {
+                c.err(
+                    "balance.every",
+                    format!("scheme \"{s}\" needs `every` (simulated seconds)"),
+                )
+            })?;
             c.positive("balance.every", every)?;
             if s == "frequent" {
                 Scheme::Frequent { every }
@@ -292,10 +316,22 @@ fn resolve_balance(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Balanc
             }
         }
         other => {
-            return Err(c.err("balance.scheme", format!("unknown scheme \"{other}\"; allowed: {}", Scheme::NAMES.join(", "))))
+            return Err(c.err(
+                "balance.scheme",
+                format!(
+                    "unknown scheme \"{other}\"; allowed: {}",
+                    Scheme::NAMES.join(", ")
+                ),
+            ))
         }
     };
-    Ok(Balance { ranks, partitioner, cell_size, weights: Weights { model, alpha, beta }, scheme })
+    Ok(Balance {
+        ranks,
+        partitioner,
+        cell_size,
+        weights: Weights { model, alpha, beta },
+        scheme,
+    })
 }
 
 /// The scene metrics family.
@@ -335,15 +371,21 @@ pub struct Scene {
 /// Reads a scene file and applies `--set` overrides.
 pub fn load_scene(path: &Path, sets: &[String]) -> Result<Scene, ConfigError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ConfigError { file: file.clone(), key: String::new(), message: format!("cannot read: {e}") })?;
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: file.clone(),
+        key: String::new(),
+        message: format!("cannot read: {e}"),
+    })?;
     parse_scene(&file, &text, sets)
 }
 
 /// Parses scene text (`file` names it in errors).
 pub fn parse_scene(file: &str, text: &str, sets: &[String]) -> Result<Scene, ConfigError> {
-    let mut doc: toml::Value = toml::from_str(text)
-        .map_err(|e| ConfigError { file: file.to_string(), key: String::new(), message: e.to_string() })?;
+    let mut doc: toml::Value = toml::from_str(text).map_err(|e| ConfigError {
+        file: file.to_string(),
+        key: String::new(),
+        message: e.to_string(),
+    })?;
     overrides::apply_all(file, &mut doc, sets)?;
     let raw: RawScene = from_value(file, doc.clone())?;
     resolve(file, raw, doc)
@@ -355,7 +397,11 @@ struct Check<'a> {
 
 impl Check<'_> {
     fn err(&self, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
-        ConfigError { file: self.file.to_string(), key: key.into(), message: message.into() }
+        ConfigError {
+            file: self.file.to_string(),
+            key: key.into(),
+            message: message.into(),
+        }
     }
     fn positive(&self, key: &str, v: f64) -> Result<(), ConfigError> {
         if v.is_finite() && v > 0.0 {
@@ -385,10 +431,18 @@ impl Check<'_> {
             Err(self.err(key, format!("= {v:?}: all three components must be finite")))
         }
     }
-    fn material(&self, key: &str, name: &str, index: &BTreeMap<String, u16>) -> Result<u16, ConfigError> {
+    fn material(
+        &self,
+        key: &str,
+        name: &str,
+        index: &BTreeMap<String, u16>,
+    ) -> Result<u16, ConfigError> {
         index.get(name).copied().ok_or_else(|| {
             let names: Vec<&str> = index.keys().map(|s| s.as_str()).collect();
-            self.err(key, format!("unknown material \"{name}\"; defined: {}", names.join(", ")))
+            self.err(
+                key,
+                format!("unknown material \"{name}\"; defined: {}", names.join(", ")),
+            )
         })
     }
 }
@@ -400,13 +454,24 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     let case = match raw.case.as_deref().unwrap_or("generic") {
         "packing" => CaseKind::Packing,
         "generic" => CaseKind::Generic,
-        other => return Err(c.err("case", format!("unknown case \"{other}\"; allowed: packing, generic"))),
+        other => {
+            return Err(c.err(
+                "case",
+                format!("unknown case \"{other}\"; allowed: packing, generic"),
+            ))
+        }
     };
     let gravity = c.finite3("gravity", raw.gravity.unwrap_or([0.0, 0.0, -9.81]))?;
     let lo = c.finite3("domain.min", raw.domain.min)?;
     let hi = c.finite3("domain.max", raw.domain.max)?;
     if (0..3).any(|k| lo[k] >= hi[k]) {
-        return Err(c.err("domain", format!("min {:?} must be below max {:?} on every axis", raw.domain.min, raw.domain.max)));
+        return Err(c.err(
+            "domain",
+            format!(
+                "min {:?} must be below max {:?} on every axis",
+                raw.domain.min, raw.domain.max
+            ),
+        ));
     }
 
     // Materials, indexed in name order (deterministic).
@@ -419,8 +484,20 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         let k = |f: &str| format!("materials.{name}.{f}");
         c.positive(&k("density"), m.density)?;
         c.positive(&k("youngs_modulus"), m.youngs_modulus)?;
-        c.range(&k("poisson"), m.poisson, -0.999, 0.5, "Poisson's ratio must be in (-1, 0.5]")?;
-        c.range(&k("restitution"), m.restitution, 0.0, 1.0, "restitution must be in [0, 1]")?;
+        c.range(
+            &k("poisson"),
+            m.poisson,
+            -0.999,
+            0.5,
+            "Poisson's ratio must be in (-1, 0.5]",
+        )?;
+        c.range(
+            &k("restitution"),
+            m.restitution,
+            0.0,
+            1.0,
+            "restitution must be in [0, 1]",
+        )?;
         c.non_negative(&k("friction"), m.friction)?;
         c.non_negative(&k("rolling_friction"), m.rolling_friction)?;
         index.insert(name.clone(), materials.len() as u16);
@@ -437,10 +514,19 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
 
     let law_of = |key: &str, s: &str| {
         RollingLaw::parse(s).ok_or_else(|| {
-            c.err(key, format!("unknown rolling model \"{s}\"; allowed: {}", RollingLaw::NAMES.join(", ")))
+            c.err(
+                key,
+                format!(
+                    "unknown rolling model \"{s}\"; allowed: {}",
+                    RollingLaw::NAMES.join(", ")
+                ),
+            )
         })
     };
-    let default_law = law_of("contact.rolling", raw.contact.rolling.as_deref().unwrap_or("constant"))?;
+    let default_law = law_of(
+        "contact.rolling",
+        raw.contact.rolling.as_deref().unwrap_or("constant"),
+    )?;
     let rolling_damping = raw.contact.rolling_damping.unwrap_or(0.3);
     c.non_negative("contact.rolling_damping", rolling_damping)?;
     let mut pair_laws = BTreeMap::new();
@@ -452,7 +538,9 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         pair_laws.insert((a.min(b), a.max(b)), law);
     }
     let table = PairTable::new(&materials, rolling_damping, |a, b| {
-        *pair_laws.get(&(a.min(b) as u16, a.max(b) as u16)).unwrap_or(&default_law)
+        *pair_laws
+            .get(&(a.min(b) as u16, a.max(b) as u16))
+            .unwrap_or(&default_law)
     });
 
     // Walls.
@@ -460,7 +548,14 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     for (n, w) in raw.walls.iter().enumerate() {
         let key = format!("walls[{n}]");
         match w {
-            RawWall::Plane { name, point, normal, material, rotate, active } => {
+            RawWall::Plane {
+                name,
+                point,
+                normal,
+                material,
+                rotate,
+                active,
+            } => {
                 let nrm = c.finite3(&format!("{key}.normal"), *normal)?;
                 if nrm.norm() == 0.0 {
                     return Err(c.err(format!("{key}.normal"), "must not be the zero vector"));
@@ -471,32 +566,59 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
                         let omega = match (r.omega, r.rpm) {
                             (Some(w), None) => w,
                             (None, Some(rpm)) => rpm * 2.0 * std::f64::consts::PI / 60.0,
-                            _ => return Err(c.err(format!("{key}.rotate"), "give exactly one of omega (rad/s) or rpm")),
+                            _ => {
+                                return Err(c.err(
+                                    format!("{key}.rotate"),
+                                    "give exactly one of omega (rad/s) or rpm",
+                                ))
+                            }
                         };
                         let axis = c.finite3(&format!("{key}.rotate.axis"), r.axis)?;
                         if axis.norm() == 0.0 {
-                            return Err(c.err(format!("{key}.rotate.axis"), "must not be the zero vector"));
+                            return Err(
+                                c.err(format!("{key}.rotate.axis"), "must not be the zero vector")
+                            );
                         }
-                        Motion::Rotate { point: c.finite3(&format!("{key}.rotate.point"), r.point)?, axis: axis.normalize(), omega }
+                        Motion::Rotate {
+                            point: c.finite3(&format!("{key}.rotate.point"), r.point)?,
+                            axis: axis.normalize(),
+                            omega,
+                        }
                     }
                 };
                 let active = match active {
                     None => (f64::NEG_INFINITY, f64::INFINITY),
                     Some([a, b]) if a < b => (*a, *b),
-                    Some(v) => return Err(c.err(format!("{key}.active"), format!("= {v:?}: need [on, off] with on < off"))),
+                    Some(v) => {
+                        return Err(c.err(
+                            format!("{key}.active"),
+                            format!("= {v:?}: need [on, off] with on < off"),
+                        ))
+                    }
                 };
                 walls.push(Wall {
                     name: name.clone().unwrap_or_else(|| format!("plane{n}")),
-                    shape: Shape::Plane { point: c.finite3(&format!("{key}.point"), *point)?, normal: nrm.normalize() },
+                    shape: Shape::Plane {
+                        point: c.finite3(&format!("{key}.point"), *point)?,
+                        normal: nrm.normalize(),
+                    },
                     material: c.material(&format!("{key}.material"), material, &index)?,
                     motion,
                     active,
                 });
             }
-            RawWall::Box { name, min, max, material } => {
-                let (a, b) = (c.finite3(&format!("{key}.min"), *min)?, c.finite3(&format!("{key}.max"), *max)?);
+            RawWall::Box {
+                name,
+                min,
+                max,
+                material,
+            } => {
+                let (a, b) = (
+                    c.finite3(&format!("{key}.min"), *min)?,
+                    c.finite3(&format!("{key}.max"), *max)?,
+                );
                 if (0..3).any(|k| a[k] >= b[k]) {
-                    return Err(c.err(format!("{key}"), "box min must be below max on every axis"));
+                    return Err(c.err(key.clone(), "box min must be below max on every axis"));
                 }
                 let m = c.material(&format!("{key}.material"), material, &index)?;
                 let base = name.clone().unwrap_or_else(|| format!("box{n}"));
@@ -517,7 +639,9 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     }
 
     let seed = raw.seed.unwrap_or(1);
-    let mass_of = |m: u16, r: f64| materials[m as usize].density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+    let mass_of = |m: u16, r: f64| {
+        materials[m as usize].density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r
+    };
 
     // Explicit particles: ids 0.., in file order.
     let mut particles = Vec::new();
@@ -552,12 +676,20 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
             }
             (None, None, Some([a, b])) => {
                 c.positive(&format!("{key}.radius_range"), a)?;
-                if !(b >= a) {
-                    return Err(c.err(format!("{key}.radius_range"), format!("= [{a}, {b}]: need lo <= hi")));
+                if b.is_nan() || b < a {
+                    return Err(c.err(
+                        format!("{key}.radius_range"),
+                        format!("= [{a}, {b}]: need lo <= hi"),
+                    ));
                 }
                 (a, b)
             }
-            _ => return Err(c.err(format!("{key}"), "give exactly one of radius, diameter or radius_range")),
+            _ => {
+                return Err(c.err(
+                    key.clone(),
+                    "give exactly one of radius, diameter or radius_range",
+                ))
+            }
         };
         if ins.count == 0 {
             return Err(c.err(format!("{key}.count"), "must be at least 1"));
@@ -572,10 +704,22 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         }
         c.non_negative(&format!("{key}.first"), ins.first)?;
         let jitter = ins.jitter.unwrap_or(0.5);
-        c.range(&format!("{key}.jitter"), jitter, 0.0, 1.0, "jitter must be in [0, 1]")?;
-        let (a, b) = (c.finite3(&format!("{key}.region.min"), ins.region.min)?, c.finite3(&format!("{key}.region.max"), ins.region.max)?);
+        c.range(
+            &format!("{key}.jitter"),
+            jitter,
+            0.0,
+            1.0,
+            "jitter must be in [0, 1]",
+        )?;
+        let (a, b) = (
+            c.finite3(&format!("{key}.region.min"), ins.region.min)?,
+            c.finite3(&format!("{key}.region.max"), ins.region.max)?,
+        );
         if (0..3).any(|k| a[k] >= b[k]) {
-            return Err(c.err(format!("{key}.region"), "min must be below max on every axis"));
+            return Err(c.err(
+                format!("{key}.region"),
+                "min must be below max on every axis",
+            ));
         }
         insertion.push(InsertionPlan {
             region: (a, b),
@@ -591,10 +735,17 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         });
     }
     if particles.is_empty() && insertion.is_empty() {
-        return Err(c.err("particles", "the scene has no particles: give [[particles]] or [[insertion]]"));
+        return Err(c.err(
+            "particles",
+            "the scene has no particles: give [[particles]] or [[insertion]]",
+        ));
     }
 
-    let radii: Vec<f64> = particles.iter().map(|p| p.radius).chain(insertion.iter().flat_map(|i| [i.radius.0, i.radius.1])).collect();
+    let radii: Vec<f64> = particles
+        .iter()
+        .map(|p| p.radius)
+        .chain(insertion.iter().flat_map(|i| [i.radius.0, i.radius.1]))
+        .collect();
     let r_min = radii.iter().copied().fold(f64::INFINITY, f64::min);
     let r_max = radii.iter().copied().fold(0.0, f64::max);
     let skin = raw.neighbour.skin.unwrap_or(0.4 * r_max);
@@ -608,18 +759,33 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         .map(|p| p.vel.norm() + p.omega.norm() * p.radius)
         .chain(insertion.iter().map(|i| i.velocity.norm()))
         .fold(0.0, f64::max);
-    let v_wall = walls.iter().map(|w| w.max_surface_speed(height)).fold(0.0, f64::max);
+    let v_wall = walls
+        .iter()
+        .map(|w| w.max_surface_speed(height))
+        .fold(0.0, f64::max);
     let v_expected = (v_init + fall + v_wall).max(1e-3);
 
     // Time-step limits over every material in use, at the smallest radius.
-    let used: Vec<u16> = particles.iter().map(|p| p.material).chain(insertion.iter().map(|i| i.material)).collect();
+    let used: Vec<u16> = particles
+        .iter()
+        .map(|p| p.material)
+        .chain(insertion.iter().map(|i| i.material))
+        .collect();
     let mut rayleigh = f64::INFINITY;
     let mut hertz = f64::INFINITY;
     for &m in &used {
         let mat = &materials[m as usize];
-        rayleigh = rayleigh.min(rayleigh_time(r_min, mat.density, mat.youngs_modulus, mat.poisson));
+        rayleigh = rayleigh.min(rayleigh_time(
+            r_min,
+            mat.density,
+            mat.youngs_modulus,
+            mat.poisson,
+        ));
         let mass = mass_of(m, r_min);
-        let partners = used.iter().map(|&o| (o, 0.5 * mass, 0.5 * r_min)).chain(walls.iter().map(|w| (w.material, mass, r_min)));
+        let partners = used
+            .iter()
+            .map(|&o| (o, 0.5 * mass, 0.5 * r_min))
+            .chain(walls.iter().map(|w| (w.material, mass, r_min)));
         for (o, m_eff, r_eff) in partners {
             let y = table.get(m, o).y_eff;
             hertz = hertz.min(hertz_duration(m_eff, r_eff, y, v_expected));
@@ -648,7 +814,17 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     // Energy bound: every particle moving at twice the fastest expected speed (four times the
     // energy the scene can supply); more means the integration created energy.
     let energy_per_mass = 0.5 * (2.0 * v_expected).powi(2);
-    let phys = Physics { dt: raw.dt, gravity, skin, table, walls, max_speed, energy_per_mass, bounds: (lo, hi), max_radius: r_max };
+    let phys = Physics {
+        dt: raw.dt,
+        gravity,
+        skin,
+        table,
+        walls,
+        max_speed,
+        energy_per_mass,
+        bounds: (lo, hi),
+        max_radius: r_max,
+    };
     let balance = resolve_balance(&c, &raw.balance, &phys)?;
 
     Ok(Scene {
@@ -666,7 +842,11 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
             every,
             vtu: raw.output.vtu,
             vtu_every,
-            dir: raw.output.dir.clone().unwrap_or_else(|| format!("out/{}", raw.name)),
+            dir: raw
+                .output
+                .dir
+                .clone()
+                .unwrap_or_else(|| format!("out/{}", raw.name)),
         },
         limits,
         doc,
@@ -690,7 +870,11 @@ fn check_overlaps(c: &Check, ps: &[ParticleState]) -> Result<(), ConfigError> {
         for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    for &j in map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]).map(|v| &v[..]).unwrap_or(&[]) {
+                    for &j in map
+                        .get(&[k[0] + dx, k[1] + dy, k[2] + dz])
+                        .map(|v| &v[..])
+                        .unwrap_or(&[])
+                    {
                         if j > i {
                             let d = (ps[j].pos - p.pos).norm();
                             if d < p.radius + ps[j].radius {

@@ -109,7 +109,11 @@ impl Rolling for EpsdRolling {
             return *h;
         }
         let inv_ir = 1.0 / (1.4 * c.m_i * c.r_i * c.r_i)
-            + if c.m_j.is_finite() { 1.0 / (1.4 * c.m_j * c.r_j * c.r_j) } else { 0.0 };
+            + if c.m_j.is_finite() {
+                1.0 / (1.4 * c.m_j * c.r_j * c.r_j)
+            } else {
+                0.0
+            };
         let c_r = p.rolling_damping * 2.0 * (k_r / inv_ir).sqrt();
         *h - w_t * c_r
     }
@@ -175,5 +179,10 @@ pub fn hertz_mindlin<R: Rolling>(
         hist.tangential = -(f_t + v_t * eta_t) / k_t;
     }
     let m_roll = R::torque(p, c, k_n, fn_mag, &mut hist.rolling, dt);
-    ContactOutput { force: c.n * fn_s + f_t, f_t, m_roll, delta_n: c.delta_n }
+    ContactOutput {
+        force: c.n * fn_s + f_t,
+        f_t,
+        m_roll,
+        delta_n: c.delta_n,
+    }
 }

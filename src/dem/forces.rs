@@ -25,7 +25,10 @@ pub fn compute<R: Rolling>(
     frames: &[WallFrame],
     dt: f64,
 ) -> ForceStats {
-    let mut stats = ForceStats { pairs_checked: c.pairs.len() as u64, ..Default::default() };
+    let mut stats = ForceStats {
+        pairs_checked: c.pairs.len() as u64,
+        ..Default::default()
+    };
 
     for (s, &(a, b)) in c.pairs.iter().enumerate() {
         let (a, b) = (a as usize, b as usize);
@@ -97,7 +100,11 @@ pub fn compute<R: Rolling>(
         for k in c.wall_start[i] as usize..c.wall_start[i + 1] as usize {
             let w = c.wall[k] as usize;
             let frame = &frames[w];
-            let contact = if frame.active { walls[w].contact(frame, &p.pos[i], ri) } else { None };
+            let contact = if frame.active {
+                walls[w].contact(frame, &p.pos[i], ri)
+            } else {
+                None
+            };
             let Some(wc) = contact else {
                 c.wall_active[k] = false;
                 continue;

@@ -66,7 +66,12 @@ impl InsertionPlan {
 
     /// Places up to `n` particles, avoiding `occupied` (centre, radius) particles. Deterministic
     /// for a given seed and batch index.
-    pub fn place(&self, batch: usize, n: usize, occupied: &[(V3, f64)]) -> Result<Vec<Placement>, String> {
+    pub fn place(
+        &self,
+        batch: usize,
+        n: usize,
+        occupied: &[(V3, f64)],
+    ) -> Result<Vec<Placement>, String> {
         let (dims, s) = self.lattice(n).ok_or_else(|| {
             format!(
                 "insertion region {:?}..{:?} cannot hold {n} particles of radius {} on a lattice",
@@ -75,7 +80,11 @@ impl InsertionPlan {
                 self.radius.1
             )
         })?;
-        let mut rng = Rng::new(self.seed.wrapping_mul(0x100000001B3).wrapping_add(batch as u64));
+        let mut rng = Rng::new(
+            self.seed
+                .wrapping_mul(0x100000001B3)
+                .wrapping_add(batch as u64),
+        );
         let d = 2.0 * self.radius.1;
         let free = (s - d).max(0.0);
         // Hash the occupied particles into cells of one spacing for the overlap test.
@@ -98,8 +107,11 @@ impl InsertionPlan {
                     } else {
                         rng.uniform(self.radius.0, self.radius.1)
                     };
-                    let j = V3::new(rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))
-                        * (self.jitter * free);
+                    let j = V3::new(
+                        rng.uniform(-0.5, 0.5),
+                        rng.uniform(-0.5, 0.5),
+                        rng.uniform(-0.5, 0.5),
+                    ) * (self.jitter * free);
                     let mut pos = lo + V3::new(x as f64, y as f64, z as f64) * s + j;
                     // The jitter never pushes a particle out of the region (a sparse batch has
                     // a wide free gap): clamping only moves it back towards its lattice site.
@@ -159,7 +171,10 @@ mod tests {
         for batch in 0..20 {
             for pl in p.place(batch, 6, &[]).unwrap() {
                 for k in 0..3 {
-                    assert!(pl.pos[k] - pl.radius >= p.region.0[k] - 1e-15 && pl.pos[k] + pl.radius <= p.region.1[k] + 1e-15);
+                    assert!(
+                        pl.pos[k] - pl.radius >= p.region.0[k] - 1e-15
+                            && pl.pos[k] + pl.radius <= p.region.1[k] + 1e-15
+                    );
                 }
             }
         }

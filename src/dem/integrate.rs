@@ -11,10 +11,18 @@ use super::particles::{Particles, V3};
 /// Half kick of owned particles, without checks (the first half of a step).
 pub fn kick(p: &mut Particles, gravity: V3, half_dt: f64) {
     let n = p.n_owned;
-    for ((v, f), im) in p.vel[..n].iter_mut().zip(&p.force[..n]).zip(&p.inv_mass[..n]) {
+    for ((v, f), im) in p.vel[..n]
+        .iter_mut()
+        .zip(&p.force[..n])
+        .zip(&p.inv_mass[..n])
+    {
         *v += (f * *im + gravity) * half_dt;
     }
-    for ((w, t), ii) in p.omega[..n].iter_mut().zip(&p.torque[..n]).zip(&p.inv_inertia[..n]) {
+    for ((w, t), ii) in p.omega[..n]
+        .iter_mut()
+        .zip(&p.torque[..n])
+        .zip(&p.inv_inertia[..n])
+    {
         *w += t * (*ii * half_dt);
     }
 }
@@ -36,7 +44,13 @@ pub fn kick_checked(p: &mut Particles, gravity: V3, half_dt: f64) -> KickCheck {
     let mut m = [0.0f64; 4];
     let mut bad = false;
     let (mut ke, mut mass) = (0.0, 0.0);
-    for (k, (((v, w), r), pm)) in p.vel[..n].iter().zip(&p.omega[..n]).zip(&p.radius[..n]).zip(&p.mass[..n]).enumerate() {
+    for (k, (((v, w), r), pm)) in p.vel[..n]
+        .iter()
+        .zip(&p.omega[..n])
+        .zip(&p.radius[..n])
+        .zip(&p.mass[..n])
+        .enumerate()
+    {
         let (v2, w2) = (v.norm_squared(), w.norm_squared() * r * r);
         let s2 = v2 + w2;
         // NaN compares false both ways: caught by the flag, not the max.
@@ -46,8 +60,16 @@ pub fn kick_checked(p: &mut Particles, gravity: V3, half_dt: f64) -> KickCheck {
         ke += pm * (v2 + 0.4 * w2);
         mass += pm;
     }
-    let vmax2 = if bad { f64::NAN } else { m[0].max(m[1]).max(m[2].max(m[3])) };
-    KickCheck { vmax2, kinetic: 0.5 * ke, mass }
+    let vmax2 = if bad {
+        f64::NAN
+    } else {
+        m[0].max(m[1]).max(m[2].max(m[3]))
+    };
+    KickCheck {
+        vmax2,
+        kinetic: 0.5 * ke,
+        mass,
+    }
 }
 
 /// Moves owned particles; returns the largest squared displacement since the last build.

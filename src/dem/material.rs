@@ -88,7 +88,11 @@ impl PairParams {
         let restitution = harmonic_mean(a.restitution, b.restitution);
         let friction = harmonic_mean(a.friction, b.friction);
         let rolling_friction = harmonic_mean(a.rolling_friction, b.rolling_friction);
-        let rolling = if rolling_friction == 0.0 { RollingLaw::None } else { rolling };
+        let rolling = if rolling_friction == 0.0 {
+            RollingLaw::None
+        } else {
+            rolling
+        };
         PairParams {
             y_eff,
             g_eff,
@@ -122,7 +126,12 @@ impl PairTable {
         let mut params = Vec::with_capacity(n * n);
         for a in 0..n {
             for b in 0..n {
-                params.push(PairParams::new(&materials[a], &materials[b], law(a, b), rolling_damping));
+                params.push(PairParams::new(
+                    &materials[a],
+                    &materials[b],
+                    law(a, b),
+                    rolling_damping,
+                ));
             }
         }
         PairTable { n, params }
@@ -135,7 +144,10 @@ impl PairTable {
     /// compiled for that law alone.
     pub fn uniform_law(&self) -> Option<RollingLaw> {
         let first = self.params.first()?.rolling;
-        self.params.iter().all(|p| p.rolling == first).then_some(first)
+        self.params
+            .iter()
+            .all(|p| p.rolling == first)
+            .then_some(first)
     }
     pub fn laws(&self) -> Vec<RollingLaw> {
         let mut v: Vec<RollingLaw> = Vec::new();

@@ -35,11 +35,17 @@ impl CellGrid {
             dims[k] = ((ext[k] / min_size).floor() as usize).max(1);
         }
         // Cubic cells: the size is set by the axis that forces the largest cell.
-        let size = (0..3).map(|k| ext[k] / dims[k] as f64).fold(min_size, f64::max);
+        let size = (0..3)
+            .map(|k| ext[k] / dims[k] as f64)
+            .fold(min_size, f64::max);
         for k in 0..3 {
             dims[k] = ((ext[k] / size).ceil() as usize).max(1);
         }
-        CellGrid { origin: lo, size, dims }
+        CellGrid {
+            origin: lo,
+            size,
+            dims,
+        }
     }
     pub fn n_cells(&self) -> usize {
         self.dims[0] * self.dims[1] * self.dims[2]
@@ -49,7 +55,11 @@ impl CellGrid {
         let mut c = [0usize; 3];
         for k in 0..3 {
             let f = ((x[k] - self.origin[k]) / self.size).floor();
-            c[k] = if f <= 0.0 { 0 } else { (f as usize).min(self.dims[k] - 1) };
+            c[k] = if f <= 0.0 {
+                0
+            } else {
+                (f as usize).min(self.dims[k] - 1)
+            };
         }
         c
     }
@@ -176,7 +186,11 @@ impl Contacts {
     ) -> BuildStats {
         let n = p.len();
         let n_owned = p.n_owned;
-        assert_eq!(history.rows(), n_owned, "history rows must match owned particles");
+        assert_eq!(
+            history.rows(),
+            n_owned,
+            "history rows must match owned particles"
+        );
         let mut stats = BuildStats::default();
 
         // Bin every particle (owned and ghost) by cell: a counting sort, stable in slot order.
@@ -326,7 +340,10 @@ impl Contacts {
         self.wall_active.clear();
         self.wall_start.push(0);
         for i in 0..n_owned {
-            let (ha, hb) = (history.wall_start[i] as usize, history.wall_start[i + 1] as usize);
+            let (ha, hb) = (
+                history.wall_start[i] as usize,
+                history.wall_start[i + 1] as usize,
+            );
             let mut h = ha;
             for (w, wall) in walls.iter().enumerate() {
                 if wall.gap(&frames[w], &p.pos[i], p.radius[i]) < skin {
@@ -336,7 +353,11 @@ impl Contacts {
                     }
                     let carried = h < hb && history.wall[h] == w;
                     self.wall.push(w);
-                    self.wall_hist.push(if carried { history.wall_hist[h] } else { History::default() });
+                    self.wall_hist.push(if carried {
+                        history.wall_hist[h]
+                    } else {
+                        History::default()
+                    });
                     self.wall_active.push(carried);
                 }
             }

@@ -81,7 +81,8 @@ impl Particles {
         self.material.push(p.material);
         self.ref_pos.push(p.pos);
         self.inv_mass.push(1.0 / p.mass);
-        self.inv_inertia.push(1.0 / (0.4 * p.mass * p.radius * p.radius));
+        self.inv_inertia
+            .push(1.0 / (0.4 * p.mass * p.radius * p.radius));
     }
 
     pub fn state(&self, i: usize) -> ParticleState {
@@ -145,8 +146,10 @@ impl Particles {
     /// the removed states. Ghosts must be absent.
     pub fn remove_owned(&mut self, remove: &[bool]) -> Vec<ParticleState> {
         assert_eq!(self.n_ghost(), 0);
-        let gone: Vec<ParticleState> =
-            (0..self.len()).filter(|&i| remove[i]).map(|i| self.state(i)).collect();
+        let gone: Vec<ParticleState> = (0..self.len())
+            .filter(|&i| remove[i])
+            .map(|i| self.state(i))
+            .collect();
         let keep: Vec<usize> = (0..self.len()).filter(|&i| !remove[i]).collect();
         self.permute_owned(&keep);
         gone

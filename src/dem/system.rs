@@ -40,7 +40,11 @@ pub struct Physics {
 
 impl Physics {
     pub fn neighbour_grid(&self) -> CellGrid {
-        CellGrid::new(self.bounds.0, self.bounds.1, 2.0 * self.max_radius + self.skin)
+        CellGrid::new(
+            self.bounds.0,
+            self.bounds.1,
+            2.0 * self.max_radius + self.skin,
+        )
     }
     pub fn frames(&self, t: f64) -> Vec<WallFrame> {
         self.walls.iter().map(|w| w.frame(t)).collect()
@@ -49,7 +53,11 @@ impl Physics {
     /// it like a particle displacement).
     pub fn wall_step_travel(&self) -> f64 {
         let ext = (self.bounds.1 - self.bounds.0).norm();
-        self.walls.iter().map(|w| w.max_surface_speed(ext)).fold(0.0, f64::max) * self.dt
+        self.walls
+            .iter()
+            .map(|w| w.max_surface_speed(ext))
+            .fold(0.0, f64::max)
+            * self.dt
     }
 }
 
@@ -66,9 +74,15 @@ pub struct NumericalError {
 #[derive(Clone, Debug, PartialEq)]
 pub enum TroubleKind {
     NotFinite,
-    Runaway { speed: f64, limit: f64 },
+    Runaway {
+        speed: f64,
+        limit: f64,
+    },
     /// Kinetic energy over its bound (J): energy created by the integration.
-    Energy { kinetic: f64, bound: f64 },
+    Energy {
+        kinetic: f64,
+        bound: f64,
+    },
 }
 
 impl fmt::Display for NumericalError {
@@ -86,7 +100,11 @@ impl fmt::Display for NumericalError {
                  integration: time step too large for the stiffness?)"
             )?,
         }
-        write!(f, " at step {} (t = {:.6e} s), particle ids {:?}", self.step, self.time, self.particles)
+        write!(
+            f,
+            " at step {} (t = {:.6e} s), particle ids {:?}",
+            self.step, self.time, self.particles
+        )
     }
 }
 
@@ -125,7 +143,10 @@ impl Store {
         let n = self.p.n_owned;
         // Morton order of the cells: neighbours in all three directions stay close in memory,
         // which is what keeps the cost per particle-step flat once the arrays outgrow the caches.
-        let keys: Vec<u64> = self.p.pos[..n].iter().map(|x| morton(grid.coords(x))).collect();
+        let keys: Vec<u64> = self.p.pos[..n]
+            .iter()
+            .map(|x| morton(grid.coords(x)))
+            .collect();
         let mut perm: Vec<usize> = (0..n).collect();
         perm.sort_by_key(|&i| keys[i]);
         self.p.permute_owned(&perm);
@@ -134,8 +155,16 @@ impl Store {
 
     /// Builds the neighbour lists against owned and ghost particles and resets the
     /// displacement reference.
-    pub fn build(&mut self, phys: &Physics, grid: &CellGrid, frames: &[WallFrame], history: &HistoryRows) -> BuildStats {
-        let st = self.contacts.build(&self.p, grid, phys.skin, &phys.walls, frames, history);
+    pub fn build(
+        &mut self,
+        phys: &Physics,
+        grid: &CellGrid,
+        frames: &[WallFrame],
+        history: &HistoryRows,
+    ) -> BuildStats {
+        let st = self
+            .contacts
+            .build(&self.p, grid, phys.skin, &phys.walls, frames, history);
         for i in 0..self.p.len() {
             self.p.ref_pos[i] = self.p.pos[i];
         }
@@ -143,10 +172,18 @@ impl Store {
     }
 
     pub fn forces(&mut self, phys: &Physics, frames: &[WallFrame]) -> ForceStats {
-        let (c, p, t, w, dt) = (&mut self.contacts, &mut self.p, &phys.table, &phys.walls[..], phys.dt);
+        let (c, p, t, w, dt) = (
+            &mut self.contacts,
+            &mut self.p,
+            &phys.table,
+            &phys.walls[..],
+            phys.dt,
+        );
         match t.uniform_law() {
             Some(RollingLaw::None) => forces::compute::<NoRolling>(c, p, t, w, frames, dt),
-            Some(RollingLaw::Constant) => forces::compute::<ConstantRolling>(c, p, t, w, frames, dt),
+            Some(RollingLaw::Constant) => {
+                forces::compute::<ConstantRolling>(c, p, t, w, frames, dt)
+            }
             Some(RollingLaw::Viscous) => forces::compute::<ViscousRolling>(c, p, t, w, frames, dt),
             Some(RollingLaw::Epsd) => forces::compute::<EpsdRolling>(c, p, t, w, frames, dt),
             None => forces::compute::<DynRolling>(c, p, t, w, frames, dt),
@@ -154,37 +191,69 @@ impl Store {
     }
 
     /// Finds the owned particles behind a failed check.
-    pub fn trouble(&self, step: u64, time: f64, vmax2: f64, limit: f64, energy_bound: f64) -> NumericalError {
+    pub fn trouble(
+        &self,
+        step: u64,
+        time: f64,
+        vmax2: f64,
+        limit: f64,
+        energy_bound: f64,
+    ) -> NumericalError {
         let p = &self.p;
         let finite = |i: usize| {
-            p.pos[i].iter().chain(p.vel[i].iter()).chain(p.omega[i].iter()).all(|x| x.is_finite())
+            p.pos[i]
+                .iter()
+                .chain(p.vel[i].iter())
+                .chain(p.omega[i].iter())
+                .all(|x| x.is_finite())
         };
-        let nan: Vec<u64> = (0..p.n_owned).filter(|&i| !finite(i)).map(|i| p.id[i]).take(16).collect();
+        let nan: Vec<u64> = (0..p.n_owned)
+            .filter(|&i| !finite(i))
+            .map(|i| p.id[i])
+            .take(16)
+            .collect();
         if vmax2.is_nan() || !nan.is_empty() {
-            return NumericalError { step, time, kind: TroubleKind::NotFinite, particles: nan };
+            return NumericalError {
+                step,
+                time,
+                kind: TroubleKind::NotFinite,
+                particles: nan,
+            };
         }
-        let speed2 = |i: usize| p.vel[i].norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i];
-        let mut fast: Vec<(f64, u64)> =
-            (0..p.n_owned).map(|i| (speed2(i), p.id[i])).filter(|&(v2, _)| v2 > limit * limit).collect();
+        let speed2 = |i: usize| {
+            p.vel[i].norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i]
+        };
+        let mut fast: Vec<(f64, u64)> = (0..p.n_owned)
+            .map(|i| (speed2(i), p.id[i]))
+            .filter(|&(v2, _)| v2 > limit * limit)
+            .collect();
         fast.sort_by(|a, b| b.0.total_cmp(&a.0));
         if fast.is_empty() {
             // No single particle is over the speed limit: the energy bound tripped. Name the
             // particles carrying the most kinetic energy.
             let ke = kinetic_energy(p);
             let mass: f64 = p.mass[..p.n_owned].iter().sum();
-            let mut by_energy: Vec<(f64, u64)> = (0..p.n_owned).map(|i| (p.mass[i] * speed2(i), p.id[i])).collect();
+            let mut by_energy: Vec<(f64, u64)> = (0..p.n_owned)
+                .map(|i| (p.mass[i] * speed2(i), p.id[i]))
+                .collect();
             by_energy.sort_by(|a, b| b.0.total_cmp(&a.0));
             return NumericalError {
                 step,
                 time,
-                kind: TroubleKind::Energy { kinetic: ke, bound: energy_bound * mass },
+                kind: TroubleKind::Energy {
+                    kinetic: ke,
+                    bound: energy_bound * mass,
+                },
                 particles: by_energy.iter().map(|x| x.1).take(16).collect(),
             };
         }
         NumericalError {
             step,
             time,
-            kind: TroubleKind::Runaway { speed: fast[0].0.sqrt(), limit },
+            kind: TroubleKind::Runaway {
+                speed: fast[0].0.sqrt(),
+                limit,
+            },
             particles: fast.iter().map(|x| x.1).take(16).collect(),
         }
     }
@@ -261,7 +330,8 @@ impl DemSystem {
         self.rebuilds += 1;
         self.wall_travel = 0.0;
         self.dirty = false;
-        self.store.build(&self.phys, &self.grid, &self.frames, &hist)
+        self.store
+            .build(&self.phys, &self.grid, &self.frames, &hist)
     }
 
     /// Computes the forces of the current state (needed once before the first step).
@@ -291,8 +361,14 @@ impl DemSystem {
         info.forces = self.store.forces(&self.phys, &self.frames);
         let vmax2 = self.store.kick(&self.phys);
         let limit = self.phys.max_speed;
-        if !(vmax2 <= limit * limit) {
-            return Err(self.store.trouble(self.step, self.time, vmax2, limit, self.phys.energy_per_mass));
+        if vmax2.is_nan() || vmax2 > limit * limit {
+            return Err(self.store.trouble(
+                self.step,
+                self.time,
+                vmax2,
+                limit,
+                self.phys.energy_per_mass,
+            ));
         }
         Ok(info)
     }
@@ -305,6 +381,9 @@ impl DemSystem {
 /// Translational plus rotational kinetic energy of the owned particles.
 pub fn kinetic_energy(p: &Particles) -> f64 {
     (0..p.n_owned)
-        .map(|i| 0.5 * p.mass[i] * p.vel[i].norm_squared() + 0.5 * p.inertia(i) * p.omega[i].norm_squared())
+        .map(|i| {
+            0.5 * p.mass[i] * p.vel[i].norm_squared()
+                + 0.5 * p.inertia(i) * p.omega[i].norm_squared()
+        })
         .sum()
 }

@@ -18,7 +18,11 @@ pub enum Shape {
 pub enum Motion {
     Fixed,
     /// Rotation about the axis through `point` along unit `axis`, at `omega` rad/s.
-    Rotate { point: V3, axis: V3, omega: f64 },
+    Rotate {
+        point: V3,
+        axis: V3,
+        omega: f64,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -86,11 +90,21 @@ impl Wall {
             }
         };
         Some(match &f.rot {
-            None => WallContact { n: n_body, delta_n: delta, v_wall: V3::zeros(), w_wall: V3::zeros() },
+            None => WallContact {
+                n: n_body,
+                delta_n: delta,
+                v_wall: V3::zeros(),
+                w_wall: V3::zeros(),
+            },
             Some((rot, a, w)) => {
                 let n = rot * n_body;
                 let q = x + n * (r - delta);
-                WallContact { n, delta_n: delta, v_wall: w.cross(&(q - a)), w_wall: *w }
+                WallContact {
+                    n,
+                    delta_n: delta,
+                    v_wall: w.cross(&(q - a)),
+                    w_wall: *w,
+                }
             }
         })
     }
@@ -119,8 +133,14 @@ pub fn box_planes(min: V3, max: V3) -> Vec<Shape> {
     for k in 0..3 {
         let mut n = V3::zeros();
         n[k] = 1.0;
-        v.push(Shape::Plane { point: min, normal: n });
-        v.push(Shape::Plane { point: max, normal: -n });
+        v.push(Shape::Plane {
+            point: min,
+            normal: n,
+        });
+        v.push(Shape::Plane {
+            point: max,
+            normal: -n,
+        });
     }
     v
 }

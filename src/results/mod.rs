@@ -1,3 +1,7 @@
-//! Output: VTK files for ParaView (and, with the runner, the Parquet tables and reports).
+//! Output: the Parquet tables (per-run parts, merged tables), provenance, the report, and VTK
+//! files for ParaView.
 
+pub mod provenance;
+pub mod report;
+pub mod tables;
 pub mod vtk;

@@ -16,7 +16,11 @@ pub struct VtuSeries {
 impl VtuSeries {
     pub fn new(dir: &Path, stem: &str) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir)?;
-        Ok(VtuSeries { dir: dir.to_path_buf(), stem: stem.to_string(), frames: Vec::new() })
+        Ok(VtuSeries {
+            dir: dir.to_path_buf(),
+            stem: stem.to_string(),
+            frames: Vec::new(),
+        })
     }
 
     /// Writes the owned particles of `stores` (a rank field gives the store index) at `time`.
@@ -32,7 +36,10 @@ impl VtuSeries {
     fn write_pvd(&self) -> std::io::Result<()> {
         let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n  <Collection>\n");
         for (t, f) in &self.frames {
-            let _ = writeln!(s, "    <DataSet timestep=\"{t:e}\" group=\"\" part=\"0\" file=\"{f}\"/>");
+            let _ = writeln!(
+                s,
+                "    <DataSet timestep=\"{t:e}\" group=\"\" part=\"0\" file=\"{f}\"/>"
+            );
         }
         s.push_str("  </Collection>\n</VTKFile>\n");
         atomic_write(&self.dir.join(format!("{}.pvd", self.stem)), s.as_bytes())
@@ -76,7 +83,9 @@ pub fn write_vtu(path: &Path, stores: &[&Particles]) -> std::io::Result<()> {
     each(&mut s, &|s, p, i, _| {
         let _ = writeln!(s, "{:e}", p.radius[i]);
     });
-    s.push_str("        </DataArray>\n        <DataArray type=\"Int32\" Name=\"rank\" format=\"ascii\">\n");
+    s.push_str(
+        "        </DataArray>\n        <DataArray type=\"Int32\" Name=\"rank\" format=\"ascii\">\n",
+    );
     each(&mut s, &|s, _, _, r| {
         let _ = writeln!(s, "{r}");
     });
@@ -104,6 +113,8 @@ pub fn write_vtu(path: &Path, stores: &[&Particles]) -> std::io::Result<()> {
     for _ in 0..n {
         s.push_str("1\n");
     }
-    s.push_str("        </DataArray>\n      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
+    s.push_str(
+        "        </DataArray>\n      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n",
+    );
     atomic_write(path, s.as_bytes())
 }

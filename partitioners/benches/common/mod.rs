@@ -11,7 +11,7 @@
 use std::time::Instant;
 
 use partitioners::grid::{grid_centres, grid_graph, Stencil};
-use partitioners::{quality, by_name, CsrGraph, Problem, NAMES};
+use partitioners::{by_name, quality, CsrGraph, Problem, NAMES};
 
 /// splitmix64 (Steele, Lea & Flood 2014): tiny, fast, good enough for weights.
 pub fn splitmix64(state: &mut u64) -> u64 {
@@ -36,7 +36,7 @@ impl Workload {
         let dims = [n; 3];
         Workload {
             n,
-            centres: grid_centres(dims, [0.0; 3], [1.0; 3]),
+            centres: grid_centres(dims, [0.0; 3], [1.0; 3]).expect("grid fits"),
             graph: grid_graph(dims, Stencil::Face6).expect("grid fits"),
             weights: clustered(n, 0),
             perturbed: clustered(n, 1),
@@ -57,7 +57,11 @@ pub fn clustered(n: usize, shift: usize) -> Vec<f64> {
             for i in 0..n {
                 let noise = (splitmix64(&mut state) >> 11) as f64 / (1u64 << 53) as f64;
                 w.push(0.8 + 0.4 * noise);
-                let d = [i as f64 + 0.5 - c[0], j as f64 + 0.5 - c[1], k as f64 + 0.5 - c[2]];
+                let d = [
+                    i as f64 + 0.5 - c[0],
+                    j as f64 + 0.5 - c[1],
+                    k as f64 + 0.5 - c[2],
+                ];
                 inside.push(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= r * r);
             }
         }
@@ -79,11 +83,31 @@ pub fn clustered(n: usize, shift: usize) -> Vec<f64> {
     w
 }
 
+/// CPU time of the calling thread, in ms (what the partition costs whatever else runs on the
+/// machine; wall time on a loaded 2-core VM can be twice that).
+#[cfg(unix)]
+pub fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid out-pointer for the duration of the call.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
+
+#[cfg(not(unix))]
+pub fn thread_cpu_ms() -> f64 {
+    f64::NAN
+}
+
 /// One row of the summary table.
 pub struct Row {
     pub name: &'static str,
     pub k: usize,
     pub median_ms: f64,
+    pub min_ms: f64,
+    pub cpu_ms: f64,
     pub imbalance: f64,
     pub cut: usize,
     pub halo: usize,
@@ -99,12 +123,15 @@ pub fn quality_row(wl: &Workload, name: &'static str, k: usize, runs: usize) -> 
     let problem = Problem::new(&wl.centres, &wl.weights, k).with_graph(wl.graph.as_graph());
     let mut first = vec![0u32; n];
     let mut times = Vec::with_capacity(runs);
+    let mut cpu = Vec::with_capacity(runs);
     for _ in 0..runs.max(1) {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), thread_cpu_ms());
         p.partition(&problem, &mut first).expect("partition");
         times.push(t.elapsed().as_secs_f64() * 1e3);
+        cpu.push(thread_cpu_ms() - c);
     }
     times.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
     let q = quality::measure(&problem, &first).expect("measure");
     let moved = Problem::new(&wl.centres, &wl.perturbed, k)
         .with_graph(wl.graph.as_graph())
@@ -116,6 +143,8 @@ pub fn quality_row(wl: &Workload, name: &'static str, k: usize, runs: usize) -> 
         name,
         k,
         median_ms: times[times.len() / 2],
+        min_ms: times[0],
+        cpu_ms: cpu[cpu.len() / 2],
         imbalance: q.imbalance,
         cut: q.cut_edges.unwrap_or(0),
         halo: q.halo_cells.unwrap_or(0),
@@ -125,24 +154,39 @@ pub fn quality_row(wl: &Workload, name: &'static str, k: usize, runs: usize) -> 
 }
 
 pub fn header() -> String {
-    "| partitioner | k | median time (ms) | imbalance | cut edges | halo cells | migrated cells | migrated weight (%) |\n\
-     | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+    "| partitioner | k | median wall (ms) | min wall (ms) | median CPU (ms) | imbalance | cut edges | halo cells | migrated cells | migrated weight (%) |\n\
+     | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
         .to_string()
 }
 
 pub fn format_row(r: &Row) -> String {
     format!(
-        "| {} | {} | {:.1} | {:.4} | {} | {} | {} | {:.2} |",
-        r.name, r.k, r.median_ms, r.imbalance, r.cut, r.halo, r.migrated_cells, r.migrated_weight_pct
+        "| {} | {} | {:.1} | {:.1} | {:.1} | {:.4} | {} | {} | {} | {:.2} |",
+        r.name,
+        r.k,
+        r.median_ms,
+        r.min_ms,
+        r.cpu_ms,
+        r.imbalance,
+        r.cut,
+        r.halo,
+        r.migrated_cells,
+        r.migrated_weight_pct
     )
 }
 
-/// The names this build can run (METIS ones only with the `metis` feature).
+/// The names this build can run (METIS ones only with the `metis` feature), optionally
+/// restricted by `DEMBAL_BENCH_NAMES` (comma-separated).
 pub fn names() -> Vec<&'static str> {
+    let only = std::env::var("DEMBAL_BENCH_NAMES").ok();
     NAMES
         .iter()
         .copied()
         .filter(|n| partitioners::is_available(n))
+        .filter(|n| {
+            only.as_ref()
+                .is_none_or(|o| o.split(',').any(|x| x.trim() == *n))
+        })
         .collect()
 }
 
@@ -153,12 +197,22 @@ pub fn print_summary(n: usize, ks: &[usize], runs: usize) {
         "{} cells ({n}^3 grid, 6-neighbour graph), clustered weights; median of {runs} runs\n",
         wl.centres.len()
     );
+    let cores = std::thread::available_parallelism().map_or(0, |c| c.get());
+    println!("{cores} cores; load average at start: {}\n", loadavg());
     println!("{}", header());
     for name in names() {
         for &k in ks {
             println!("{}", format_row(&quality_row(&wl, name, k, runs)));
         }
     }
+    println!("\nload average at end: {}", loadavg());
+}
+
+/// The 1/5/15-minute load averages (Linux), so timings taken on a shared machine say so.
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
 }
 
 /// Reads a `usize` from the environment, with a default.
@@ -173,7 +227,11 @@ pub fn env_usize(key: &str, default: usize) -> usize {
 pub fn env_ks() -> Vec<usize> {
     std::env::var("DEMBAL_BENCH_KS")
         .ok()
-        .map(|v| v.split(',').filter_map(|s| s.trim().parse().ok()).collect::<Vec<_>>())
+        .map(|v| {
+            v.split(',')
+                .filter_map(|s| s.trim().parse().ok())
+                .collect::<Vec<_>>()
+        })
         .filter(|v| !v.is_empty())
         .unwrap_or_else(|| vec![8, 64, 512])
 }

@@ -1,0 +1,2 @@
+//! All integration tests of `partitioners` in one binary, so the suite links once.
+mod suite;

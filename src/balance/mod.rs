@@ -1,0 +1,286 @@
+//! Load balancing: cell weight models, the schemes that decide when to rebalance (none, once,
+//! frequent, dynamic), imbalance measures, and the call into the partitioner.
+//!
+//! This module knows cells, particle counts per cell and weights; it never sees particles,
+//! their physics or the ranks' stores. The domain layer counts particles per cell and applies
+//! the assignment returned here; the driver (`sim`) glues the two and records `LbEvent`s.
+//!
+//! Weights follow Golshan & Blais (2022), eqs. (1)-(2): W_c = alpha n_p + beta (linear) or
+//! W_c = alpha n_p^2 + beta (quadratic), with n_p the particles in cell c. A rank's load L is
+//! the sum of its cells' weights; the dynamic scheme rebalances when
+//! L_max - L_min > threshold * L_avg.
+
+use partitioners::{grid, CsrGraph, PartitionError, PartitionInfo, Partitioner, Problem};
+use serde::Serialize;
+
+/// How a cell's particle count becomes a weight.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightModel {
+    Linear,
+    Quadratic,
+}
+
+impl WeightModel {
+    pub const NAMES: &'static [&'static str] = &["linear", "quadratic"];
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "linear" => Some(Self::Linear),
+            "quadratic" => Some(Self::Quadratic),
+            _ => None,
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Linear => "linear",
+            Self::Quadratic => "quadratic",
+        }
+    }
+}
+
+/// A weight model with its coefficients.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights {
+    pub model: WeightModel,
+    /// Weight of a particle (alpha).
+    pub alpha: f64,
+    /// Weight of a cell (beta).
+    pub beta: f64,
+}
+
+impl Weights {
+    #[inline]
+    pub fn cell(&self, n: u32) -> f64 {
+        let n = n as f64;
+        match self.model {
+            WeightModel::Linear => self.alpha * n + self.beta,
+            WeightModel::Quadratic => self.alpha * n * n + self.beta,
+        }
+    }
+    pub fn cells(&self, counts: &[u32]) -> Vec<f64> {
+        counts.iter().map(|&n| self.cell(n)).collect()
+    }
+}
+
+/// When to rebalance. Times are simulated seconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Scheme {
+    None,
+    Once { at: f64 },
+    Frequent { every: f64 },
+    Dynamic { every: f64, threshold: f64 },
+}
+
+impl Scheme {
+    pub const NAMES: &'static [&'static str] = &["none", "once", "frequent", "dynamic"];
+    pub fn name(&self) -> &'static str {
+        match self {
+            Scheme::None => "none",
+            Scheme::Once { .. } => "once",
+            Scheme::Frequent { .. } => "frequent",
+            Scheme::Dynamic { .. } => "dynamic",
+        }
+    }
+}
+
+/// Why the weights are looked at this step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Due {
+    /// Rebalance unconditionally (once, frequent).
+    Balance(&'static str),
+    /// Compute the loads and rebalance only if the dynamic criterion holds.
+    Check,
+}
+
+/// The dynamic criterion (paper, section 2): rebalance when L_max - L_min > threshold * L_avg,
+/// L being the summed cell weights of each rank and L_avg their mean. Pure, so it can be
+/// tested with a hand-built load.
+pub fn dynamic_criterion(loads: &[f64], threshold: f64) -> bool {
+    if loads.is_empty() {
+        return false;
+    }
+    let max = loads.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let min = loads.iter().copied().fold(f64::INFINITY, f64::min);
+    let avg = loads.iter().sum::<f64>() / loads.len() as f64;
+    max - min > threshold * avg
+}
+
+/// Max over mean of per-rank loads (1.0 is perfect balance; 1.0 when everything is zero).
+pub fn imbalance(loads: &[f64]) -> f64 {
+    let n = loads.len().max(1) as f64;
+    let mean = loads.iter().sum::<f64>() / n;
+    let max = loads.iter().copied().fold(0.0, f64::max);
+    if mean > 0.0 {
+        max / mean
+    } else {
+        1.0
+    }
+}
+
+/// Summed cell weights of each rank under `owner`.
+pub fn rank_loads(owner: &[u32], weights: &[f64], ranks: usize) -> Vec<f64> {
+    let mut l = vec![0.0; ranks];
+    for (&r, &w) in owner.iter().zip(weights) {
+        l[r as usize] += w;
+    }
+    l
+}
+
+/// One rebalance, as recorded in the results' lb_events table.
+#[derive(Clone, Debug, Serialize)]
+pub struct LbEvent {
+    pub step: u64,
+    pub time: f64,
+    /// "once", "frequent" or "dynamic".
+    pub reason: String,
+    /// Weight imbalance (max / mean of rank loads) under the old and the new assignment.
+    pub imbalance_before: f64,
+    pub imbalance_after: f64,
+    /// Dynamic scheme's L_max - L_min over L_avg before the rebalance (all schemes report it).
+    pub spread_before: f64,
+    /// Particles that changed rank during the rebalancing rebuild.
+    pub migrated_particles: u64,
+    /// Cells that changed owner.
+    pub moved_cells: u64,
+    /// Wall time of the weights, the partitioner call and the new ghost maps (serial work).
+    pub partition_s: f64,
+    /// Slowest rank's CPU time packing, sending, receiving and sorting migrants.
+    pub migration_s: f64,
+    /// Slowest rank's CPU time building ghosts and neighbour lists after the migration.
+    pub rebuild_s: f64,
+}
+
+/// The balancer: a scheme, a weight model and a partitioner over a fixed grid of cells.
+pub struct Balancer {
+    pub scheme: Scheme,
+    pub weights: Weights,
+    pub ranks: usize,
+    partitioner: Box<dyn Partitioner>,
+    centres: Vec<[f64; 3]>,
+    /// The face-adjacency graph of the cells, built only for the graph partitioners (METIS).
+    graph: Option<CsrGraph>,
+    at_step: u64,
+    every_steps: u64,
+}
+
+impl Balancer {
+    /// A balancer over the `dims` grid with cubic cells of edge `size` starting at `origin`;
+    /// `dt` turns the scheme's times into steps.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        scheme: Scheme,
+        weights: Weights,
+        partitioner: &str,
+        ranks: usize,
+        dims: [usize; 3],
+        origin: [f64; 3],
+        size: f64,
+        dt: f64,
+    ) -> Result<Self, PartitionError> {
+        let partitioner = partitioners::by_name(partitioner)?;
+        let centres = grid::grid_centres(dims, origin, [size; 3])?;
+        let graph = if partitioner.name().starts_with("metis") {
+            Some(grid::grid_graph(dims, grid::Stencil::Face6)?)
+        } else {
+            None
+        };
+        // Rounded to whole steps; a balance at step 0 is the initial decomposition, so the
+        // earliest rebalance is step 1.
+        let steps = |t: f64| ((t / dt).round() as u64).max(1);
+        let (at_step, every_steps) = match scheme {
+            Scheme::None => (u64::MAX, u64::MAX),
+            Scheme::Once { at } => (steps(at), u64::MAX),
+            Scheme::Frequent { every } | Scheme::Dynamic { every, .. } => (u64::MAX, steps(every)),
+        };
+        Ok(Balancer {
+            scheme,
+            weights,
+            ranks,
+            partitioner,
+            centres,
+            graph,
+            at_step,
+            every_steps,
+        })
+    }
+
+    pub fn partitioner_name(&self) -> &'static str {
+        self.partitioner.name()
+    }
+
+    /// What the scheme asks for at `step`.
+    pub fn due(&self, step: u64) -> Option<Due> {
+        match self.scheme {
+            Scheme::None => None,
+            Scheme::Once { .. } => (step == self.at_step).then_some(Due::Balance("once")),
+            Scheme::Frequent { .. } => step
+                .is_multiple_of(self.every_steps)
+                .then_some(Due::Balance("frequent")),
+            Scheme::Dynamic { .. } => step.is_multiple_of(self.every_steps).then_some(Due::Check),
+        }
+    }
+
+    /// Whether a `due` answer turns into a rebalance, given the current per-rank loads.
+    pub fn decide(&self, due: Due, loads: &[f64]) -> Option<&'static str> {
+        match (due, self.scheme) {
+            (Due::Balance(r), _) => Some(r),
+            (Due::Check, Scheme::Dynamic { threshold, .. }) => {
+                dynamic_criterion(loads, threshold).then_some("dynamic")
+            }
+            (Due::Check, _) => None,
+        }
+    }
+
+    /// The paper's "no balancing" baseline: cells split evenly by count (unit weights).
+    pub fn initial(&self) -> Result<(Vec<u32>, PartitionInfo), PartitionError> {
+        let w = vec![1.0; self.centres.len()];
+        self.partition(&w, None)
+    }
+
+    /// Partitions the cells by `weights`; with `previous`, parts are relabelled to overlap it
+    /// (so a rebalance migrates as little as possible).
+    pub fn partition(
+        &self,
+        weights: &[f64],
+        previous: Option<&[u32]>,
+    ) -> Result<(Vec<u32>, PartitionInfo), PartitionError> {
+        let mut problem = Problem::new(&self.centres, weights, self.ranks);
+        if let Some(g) = &self.graph {
+            problem = problem.with_graph(g.as_graph());
+        }
+        if let Some(p) = previous {
+            problem = problem.with_previous(p);
+        }
+        let mut out = vec![0u32; self.centres.len()];
+        let info = self.partitioner.partition(&problem, &mut out)?;
+        Ok((out, info))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_follow_the_paper() {
+        let lin = Weights {
+            model: WeightModel::Linear,
+            alpha: 50.0,
+            beta: 1.0,
+        };
+        let quad = Weights {
+            model: WeightModel::Quadratic,
+            alpha: 3.0,
+            beta: 1.0,
+        };
+        assert_eq!(lin.cells(&[0, 1, 4]), vec![1.0, 51.0, 201.0]);
+        assert_eq!(quad.cells(&[0, 1, 4]), vec![1.0, 4.0, 49.0]);
+    }
+
+    #[test]
+    fn loads_and_imbalance() {
+        let l = rank_loads(&[0, 1, 1, 2], &[1.0, 2.0, 3.0, 6.0], 3);
+        assert_eq!(l, vec![1.0, 5.0, 6.0]);
+        assert_eq!(imbalance(&l), 6.0 / 4.0);
+        assert_eq!(imbalance(&[0.0, 0.0]), 1.0);
+    }
+}

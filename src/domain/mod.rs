@@ -1,0 +1,573 @@
+//! Domain decomposition: a background grid of cells owned by ranks, particles owned by the
+//! rank owning their cell, a one-cell ghost layer, migration with contact history at rebuild
+//! steps, ghost updates every step, and per-rank work accounting.
+//!
+//! This module knows ranks, cells and messages; it does not know files, weights or schemes
+//! (those are `balance`'s), and it adds no physics: each rank runs the `dem::Store` stages,
+//! the domain only moves data between them. Decisions that shape the physics (neighbour
+//! rebuild, numerical failure) are taken from global reductions, so R ranks give particle
+//! states bit-identical to one rank (see `dem::neighbour` for why the forces allow it).
+//!
+//! A step (each line a phase every rank runs on its own state and inbox):
+//! ```text
+//! kick(dt/2); drift; pack ghost kinematics      -> allreduce max displacement
+//! [rebalance: the driver installs a new owner map]
+//! no rebuild: exchange kinematics; unpack; forces; kick(dt/2)
+//! rebuild:    detach history, pack migrants     -> exchange
+//!             unpack migrants, sort, pack ghosts -> exchange
+//!             unpack ghosts, build lists, forces, kick(dt/2)
+//!             tell each peer which of its ghosts the lists use -> exchange
+//!                                               -> allreduce max speed (NaN / runaway)
+//! ```
+//! Only ghosts that some owned row lists are refreshed between rebuilds (the others are
+//! never read before the next rebuild replaces them): in free fall that removes almost all of
+//! the per-step ghost traffic, in a dense bed a part of it.
+//! The owner map is replicated: every rank holds the same copy, computed from globally
+//! reduced weights by a deterministic partitioner (under MPI each rank would run it, or rank 0
+//! would broadcast it); nothing else is shared between ranks.
+
+pub mod rank;
+pub mod transport;
+pub mod wire;
+
+pub use rank::{Rank, RankWork};
+pub use transport::{Envelope, InProcess, Transport};
+
+use crate::dem::neighbour::{CellGrid, ParticleHistory};
+use crate::dem::walls::WallFrame;
+use crate::dem::{NumericalError, ParticleState, Particles, Physics, V3};
+use crate::util::thread_cpu_time;
+use std::sync::Mutex;
+use wire::Reader;
+
+/// Cells -> ranks, plus which ranks hold each cell as a ghost cell.
+#[derive(Clone, Debug)]
+pub struct Decomposition {
+    pub grid: CellGrid,
+    pub ranks: usize,
+    pub owner: Vec<u32>,
+    halo_start: Vec<u32>,
+    halo: Vec<u32>,
+    pub cells_per_rank: Vec<usize>,
+}
+
+impl Decomposition {
+    pub fn new(grid: CellGrid, ranks: usize, owner: Vec<u32>) -> Self {
+        let n = grid.n_cells();
+        assert_eq!(owner.len(), n, "one owner per cell");
+        assert!(
+            owner.iter().all(|&r| (r as usize) < ranks),
+            "owner ids below the rank count"
+        );
+        let mut cells_per_rank = vec![0; ranks];
+        for &r in &owner {
+            cells_per_rank[r as usize] += 1;
+        }
+        let mut halo_start = Vec::with_capacity(n + 1);
+        let mut halo = Vec::new();
+        halo_start.push(0);
+        if ranks > 1 {
+            let [dx, dy, dz] = grid.dims;
+            let mut set: Vec<u32> = Vec::with_capacity(26);
+            for z in 0..dz {
+                for y in 0..dy {
+                    for x in 0..dx {
+                        let me = owner[grid.index([x, y, z])];
+                        set.clear();
+                        for zz in z.saturating_sub(1)..=(z + 1).min(dz - 1) {
+                            for yy in y.saturating_sub(1)..=(y + 1).min(dy - 1) {
+                                for xx in x.saturating_sub(1)..=(x + 1).min(dx - 1) {
+                                    let r = owner[grid.index([xx, yy, zz])];
+                                    if r != me && !set.contains(&r) {
+                                        set.push(r);
+                                    }
+                                }
+                            }
+                        }
+                        set.sort_unstable();
+                        halo.extend_from_slice(&set);
+                        halo_start.push(halo.len() as u32);
+                    }
+                }
+            }
+        } else {
+            halo_start.resize(n + 1, 0);
+        }
+        Decomposition {
+            grid,
+            ranks,
+            owner,
+            halo_start,
+            halo,
+            cells_per_rank,
+        }
+    }
+
+    #[inline]
+    pub fn owner_of(&self, x: &V3) -> u32 {
+        self.owner[self.grid.cell_of(x)]
+    }
+
+    /// Ranks other than the owner that hold `cell` as a ghost cell, ascending.
+    #[inline]
+    pub fn halo(&self, cell: usize) -> &[u32] {
+        &self.halo[self.halo_start[cell] as usize..self.halo_start[cell + 1] as usize]
+    }
+
+    /// Cells whose owner differs from `other`'s.
+    pub fn moved_cells(&self, other: &[u32]) -> u64 {
+        self.owner.iter().zip(other).filter(|(a, b)| a != b).count() as u64
+    }
+}
+
+/// What a step did, summed over ranks.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepInfo {
+    pub rebuilt: bool,
+    /// Particles that changed rank at this step's rebuild.
+    pub migrated: u64,
+}
+
+/// R ranks (those this process hosts) and the transport between them.
+pub struct Domain<T: Transport = InProcess> {
+    pub phys: Physics,
+    /// The neighbour-search grid (over the whole box; each rank bins its own and ghost
+    /// particles into it).
+    pub ngrid: CellGrid,
+    pub decomp: Decomposition,
+    pub ranks: Vec<Rank>,
+    pub transport: T,
+    pub time: f64,
+    pub step: u64,
+    pub rebuilds: u64,
+    frames: Vec<WallFrame>,
+    wall_travel: f64,
+    /// Lists are stale (insertion, start): the next step must rebuild.
+    dirty: bool,
+    rebuild_due: bool,
+    /// The next rebuild belongs to a rebalance: its migration and rebuild time are booked on
+    /// the balancing event, not on the step.
+    lb_pending: bool,
+    threads: usize,
+    n_total: usize,
+}
+
+/// Runs `f` on every rank, on up to `threads` threads (ranks are taken one at a time from a
+/// shared queue, so a heavy rank does not hold back a whole chunk).
+fn par<F: Fn(&mut Rank) + Sync>(ranks: &mut [Rank], threads: usize, f: F) {
+    let t = threads.min(ranks.len());
+    if t <= 1 {
+        ranks.iter_mut().for_each(f);
+        return;
+    }
+    let queue = Mutex::new(ranks.iter_mut());
+    let next = || queue.lock().expect("rank queue").next();
+    std::thread::scope(|s| {
+        for _ in 1..t {
+            s.spawn(|| {
+                while let Some(r) = next() {
+                    f(r)
+                }
+            });
+        }
+        while let Some(r) = next() {
+            f(r)
+        }
+    });
+}
+
+/// Thread CPU seconds of `f`.
+#[inline]
+fn cpu<R>(f: impl FnOnce() -> R) -> (R, f64) {
+    let t0 = thread_cpu_time();
+    let r = f();
+    (r, thread_cpu_time() - t0)
+}
+
+impl<T: Transport> Domain<T> {
+    /// An empty domain with the given decomposition; `threads` only changes wall-clock speed.
+    pub fn new(phys: Physics, decomp: Decomposition, transport: T, threads: usize) -> Self {
+        assert_eq!(
+            decomp.ranks,
+            transport.size(),
+            "decomposition and transport disagree on R"
+        );
+        let ngrid = phys.neighbour_grid();
+        let frames = phys.frames(0.0);
+        let ranks = transport.hosted().map(|r| Rank::new(r as u32)).collect();
+        Domain {
+            phys,
+            ngrid,
+            decomp,
+            ranks,
+            transport,
+            time: 0.0,
+            step: 0,
+            rebuilds: 0,
+            frames,
+            wall_travel: 0.0,
+            dirty: true,
+            rebuild_due: true,
+            lb_pending: false,
+            threads: threads.max(1),
+            n_total: 0,
+        }
+    }
+
+    fn local(&self, rank: u32) -> Option<usize> {
+        let h = self.transport.hosted();
+        h.contains(&(rank as usize))
+            .then(|| rank as usize - h.start)
+    }
+
+    /// Particles over all ranks.
+    pub fn n_particles(&self) -> usize {
+        self.n_total
+    }
+
+    /// Adds particles (insertion is global: every rank sees the same list and keeps those in
+    /// its cells). The lists are rebuilt at the next step, after the drift; the new particles
+    /// start with zero force, as in `DemSystem::insert`.
+    pub fn insert(&mut self, states: &[ParticleState]) {
+        if states.is_empty() {
+            return;
+        }
+        for r in &mut self.ranks {
+            r.detach();
+        }
+        for s in states {
+            if let Some(k) = self.local(self.decomp.owner_of(&s.pos)) {
+                let r = &mut self.ranks[k];
+                r.store.p.push_owned(s);
+                r.pending
+                    .as_mut()
+                    .expect("detached")
+                    .push_row(&ParticleHistory::default());
+            }
+        }
+        self.n_total += states.len();
+        self.dirty = true;
+        self.rebuild_due = true;
+    }
+
+    /// Computes the forces of the current state (needed once before the first step).
+    pub fn prime(&mut self) {
+        self.frames = self.phys.frames(self.time);
+        let built = self.dirty;
+        if built {
+            self.rebuild_phases();
+        } else {
+            par(&mut self.ranks, self.threads, |r| {
+                r.apply_needed();
+                r.pack_kinematics();
+            });
+            self.exchange();
+        }
+        self.final_phase(built, false);
+    }
+
+    /// First half of a step: kick, drift, and (speculatively) the ghost kinematics. Decides
+    /// from the global maximum displacement whether this step rebuilds.
+    pub fn begin_step(&mut self) {
+        self.step += 1;
+        self.time = self.step as f64 * self.phys.dt;
+        self.frames = self.phys.frames(self.time);
+        self.wall_travel += self.phys.wall_step_travel();
+        let dirty = self.dirty;
+        let phys = &self.phys;
+        par(&mut self.ranks, self.threads, |r| {
+            r.work = RankWork::default();
+            r.lb_migration_s = 0.0;
+            r.lb_rebuild_s = 0.0;
+            let (_, t) = cpu(|| {
+                r.store.half_kick(phys);
+                r.d2 = r.store.drift(phys);
+                if !dirty {
+                    r.apply_needed();
+                    r.pack_kinematics();
+                }
+            });
+            r.work.cpu_s += t;
+        });
+        let d2: Vec<f64> = self.ranks.iter().map(|r| r.d2).collect();
+        let d2 = self.transport.max(&d2);
+        self.rebuild_due = dirty || d2.sqrt() + self.wall_travel > 0.5 * self.phys.skin;
+    }
+
+    /// Particle counts per background cell over all ranks (positions of now). Each rank's
+    /// counting is booked on its step time.
+    pub fn cell_counts(&mut self) -> Vec<u32> {
+        let grid = &self.decomp.grid;
+        par(&mut self.ranks, self.threads, |r| {
+            let (_, t) = cpu(|| r.encode_counts(grid));
+            r.work.cpu_s += t;
+        });
+        let local: Vec<Vec<u8>> = self
+            .ranks
+            .iter_mut()
+            .map(|r| std::mem::take(&mut r.counts))
+            .collect();
+        let all = self.transport.allgather(local);
+        let mut counts = vec![0u32; grid.n_cells()];
+        for buf in &all {
+            let mut rd = Reader::new(buf);
+            for _ in 0..rd.u32() {
+                let c = rd.u32() as usize;
+                counts[c] += rd.u32();
+            }
+        }
+        counts
+    }
+
+    /// Installs a new owner map (a rebalance); this step's rebuild migrates accordingly.
+    pub fn repartition(&mut self, owner: Vec<u32>) {
+        self.decomp = Decomposition::new(self.decomp.grid.clone(), self.decomp.ranks, owner);
+        self.rebuild_due = true;
+        self.lb_pending = true;
+    }
+
+    /// Second half of a step: ghost update or rebuild, forces, closing kick, global check.
+    pub fn end_step(&mut self) -> Result<StepInfo, NumericalError> {
+        let mut info = StepInfo::default();
+        let built = self.rebuild_due;
+        if built {
+            info.migrated = self.rebuild_phases();
+            info.rebuilt = true;
+        } else {
+            self.exchange();
+        }
+        self.final_phase(built, true);
+        let limit = self.phys.max_speed;
+        // NaN must win the reduction: it is mapped to infinity, which fails the check.
+        let v: Vec<f64> = self
+            .ranks
+            .iter()
+            .map(|r| {
+                if r.vmax2.is_nan() {
+                    f64::INFINITY
+                } else {
+                    r.vmax2
+                }
+            })
+            .collect();
+        let vmax2 = self.transport.max(&v);
+        let ke: Vec<f64> = self.ranks.iter().map(|r| r.kinetic).collect();
+        let mass: Vec<f64> = self.ranks.iter().map(|r| r.mass).collect();
+        let (ke, mass) = (self.transport.sum(&ke), self.transport.sum(&mass));
+        // (NaN was mapped to infinity above, so a plain comparison catches it.)
+        if vmax2 > limit * limit {
+            return Err(self.trouble(limit));
+        }
+        if ke > self.phys.energy_per_mass * mass {
+            return Err(self.energy_trouble(ke, mass));
+        }
+        Ok(info)
+    }
+
+    /// The global kinetic energy is over its bound: name the particles carrying the most.
+    fn energy_trouble(&self, ke: f64, mass: f64) -> NumericalError {
+        let mut by_energy: Vec<(f64, u64)> = Vec::new();
+        for r in &self.ranks {
+            let p = &r.store.p;
+            for i in 0..p.n_owned {
+                let s2 =
+                    p.vel[i].norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i];
+                by_energy.push((p.mass[i] * s2, p.id[i]));
+            }
+        }
+        by_energy.sort_by(|a, b| b.0.total_cmp(&a.0));
+        NumericalError {
+            step: self.step,
+            time: self.time,
+            kind: crate::dem::system::TroubleKind::Energy {
+                kinetic: ke,
+                bound: self.phys.energy_per_mass * mass,
+            },
+            particles: by_energy.iter().map(|x| x.1).take(16).collect(),
+        }
+    }
+
+    /// The ranks' reports of a failed check, merged (NaN before runaway).
+    fn trouble(&self, limit: f64) -> NumericalError {
+        let errs: Vec<NumericalError> = self
+            .ranks
+            .iter()
+            .filter(|r| r.vmax2.is_nan() || r.vmax2 > limit * limit)
+            .map(|r| {
+                r.store.trouble(
+                    self.step,
+                    self.time,
+                    r.vmax2,
+                    limit,
+                    self.phys.energy_per_mass,
+                )
+            })
+            .collect();
+        let nan = errs
+            .iter()
+            .any(|e| e.kind == crate::dem::system::TroubleKind::NotFinite);
+        let mut out = errs
+            .iter()
+            .find(|e| (e.kind == crate::dem::system::TroubleKind::NotFinite) == nan)
+            .cloned()
+            .expect("a failing rank");
+        out.particles = errs
+            .iter()
+            .filter(|e| (e.kind == crate::dem::system::TroubleKind::NotFinite) == nan)
+            .flat_map(|e| e.particles.iter().copied())
+            .take(16)
+            .collect();
+        out
+    }
+
+    fn exchange(&mut self) {
+        let out: Vec<Vec<Envelope>> = self
+            .ranks
+            .iter_mut()
+            .map(|r| std::mem::take(&mut r.outbox))
+            .collect();
+        let inbox = self.transport.exchange(out);
+        for (r, i) in self.ranks.iter_mut().zip(inbox) {
+            r.inbox = i;
+        }
+    }
+
+    /// Migration and ghost exchange of a rebuild (the lists are built in `final_phase`).
+    /// Returns the particles that changed rank.
+    fn rebuild_phases(&mut self) -> u64 {
+        let lb = self.lb_pending;
+        let decomp = &self.decomp;
+        par(&mut self.ranks, self.threads, |r| {
+            let (_, t) = cpu(|| {
+                r.outbox.clear();
+                r.pack_migrants(decomp);
+            });
+            if lb {
+                r.lb_migration_s += t;
+            } else {
+                r.work.cpu_s += t;
+            }
+        });
+        self.exchange();
+        let ngrid = &self.ngrid;
+        let decomp = &self.decomp;
+        par(&mut self.ranks, self.threads, |r| {
+            let (_, t) = cpu(|| r.unpack_migrants(ngrid));
+            let (_, t2) = cpu(|| r.pack_ghosts(decomp));
+            if lb {
+                r.lb_migration_s += t;
+                r.lb_rebuild_s += t2;
+            } else {
+                r.work.cpu_s += t + t2;
+            }
+        });
+        self.exchange();
+        self.rebuilds += 1;
+        self.wall_travel = 0.0;
+        self.dirty = false;
+        self.ranks.iter().map(|r| r.migrated).sum()
+    }
+
+    /// Ghost unpack (and list build after a rebuild), forces, and the closing kick.
+    fn final_phase(&mut self, built: bool, kick: bool) {
+        let lb = std::mem::take(&mut self.lb_pending) && built;
+        let (phys, ngrid, frames, decomp) =
+            (&self.phys, &self.ngrid, &self.frames[..], &self.decomp);
+        par(&mut self.ranks, self.threads, |r| {
+            if built {
+                let (_, t) = cpu(|| {
+                    r.unpack_ghosts();
+                    r.build(phys, ngrid, frames);
+                    r.request_needed();
+                });
+                if lb {
+                    r.lb_rebuild_s += t;
+                } else {
+                    r.work.cpu_s += t;
+                }
+            }
+            let (_, t) = cpu(|| {
+                if !built {
+                    r.unpack_kinematics();
+                }
+                r.forces_kick(phys, frames, kick);
+            });
+            r.work.cpu_s += t;
+            r.work.owned = r.store.p.n_owned;
+            r.work.ghosts = r.store.p.n_ghost();
+            r.work.pair_checks = r.forces.pairs_checked;
+            r.work.contacts = r.forces.contacts;
+            r.work.cells = decomp.cells_per_rank[r.id as usize];
+        });
+        if built {
+            // The ghost requests; applied at the next step's kinematics packing.
+            self.exchange();
+        }
+    }
+
+    /// The owned particles of every hosted rank, one store per rank (rank order).
+    pub fn stores(&self) -> Vec<&Particles> {
+        self.ranks.iter().map(|r| &r.store.p).collect()
+    }
+
+    /// Every particle's state, sorted by id (a gather; for output and tests).
+    pub fn gather_states(&self) -> Vec<ParticleState> {
+        let mut all: Vec<ParticleState> = self
+            .ranks
+            .iter()
+            .flat_map(|r| (0..r.store.p.n_owned).map(|i| r.store.p.state(i)))
+            .collect();
+        all.sort_by_key(|s| s.id);
+        all
+    }
+
+    /// The contact history of particle `id` (None if no hosted rank owns it).
+    pub fn history_of(&self, id: u64) -> Option<ParticleHistory> {
+        for r in &self.ranks {
+            let p = &r.store.p;
+            if let Some(i) = (0..p.n_owned).find(|&i| p.id[i] == id) {
+                return Some(r.store.contacts.export_history(p).row(i));
+            }
+        }
+        None
+    }
+
+    /// The rank owning particle `id`.
+    pub fn rank_of(&self, id: u64) -> Option<u32> {
+        self.ranks
+            .iter()
+            .find(|r| r.store.p.id[..r.store.p.n_owned].contains(&id))
+            .map(|r| r.id)
+    }
+
+    /// Kinetic energy summed in particle-id order, so it does not depend on the decomposition.
+    pub fn kinetic_energy(&self) -> f64 {
+        let mut e: Vec<(u64, f64)> = Vec::with_capacity(self.n_total);
+        for r in &self.ranks {
+            let p = &r.store.p;
+            for i in 0..p.n_owned {
+                e.push((
+                    p.id[i],
+                    0.5 * p.mass[i] * p.vel[i].norm_squared()
+                        + 0.5 * p.inertia(i) * p.omega[i].norm_squared(),
+                ));
+            }
+        }
+        e.sort_unstable_by_key(|x| x.0);
+        e.iter().map(|x| x.1).sum()
+    }
+
+    /// Touching particle pairs, each counted once.
+    pub fn contacts(&mut self) -> u64 {
+        let v: Vec<f64> = self.ranks.iter().map(|r| r.own_contacts() as f64).collect();
+        self.transport.sum(&v) as u64
+    }
+
+    /// Bytes held by particle arrays and neighbour lists over all ranks.
+    pub fn bytes(&self) -> usize {
+        self.ranks
+            .iter()
+            .map(|r| r.store.p.bytes() + r.store.contacts.bytes())
+            .sum()
+    }
+}

@@ -1,0 +1,368 @@
+//! One rank: its store (owned particles first, then ghosts), the ghost maps of the last
+//! rebuild, and its in/out message boxes. Every stage here is a function of the rank's own
+//! state and the messages in its inbox, exactly as it would run under MPI; the domain driver
+//! only calls the stages in order and moves the boxes through the transport.
+
+use super::transport::Envelope;
+use super::wire::{Reader, Writer};
+use super::Decomposition;
+use crate::dem::forces::ForceStats;
+use crate::dem::integrate;
+use crate::dem::neighbour::{BuildStats, CellGrid, HistoryRows, ParticleHistory};
+use crate::dem::walls::WallFrame;
+use crate::dem::V3;
+use crate::dem::{Physics, Store};
+use serde::Serialize;
+
+/// Bytes of one ghost kinematics record: pos, vel, omega as 9 f64.
+const KIN_BYTES: usize = 72;
+
+/// The work one rank did in one step: its thread CPU time and the counters that explain it.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct RankWork {
+    /// Thread CPU seconds of this rank's own stages (balancing rebuilds excluded, they are
+    /// booked on the balancing event).
+    pub cpu_s: f64,
+    pub owned: usize,
+    pub ghosts: usize,
+    /// Pair slots evaluated by the force loop (listed pairs, touching or not).
+    pub pair_checks: u64,
+    /// Touching particle pairs computed (a pair across ranks is computed on both sides).
+    pub contacts: u64,
+    /// Background cells this rank owns.
+    pub cells: usize,
+}
+
+#[derive(Debug, Default)]
+pub struct Rank {
+    pub id: u32,
+    pub store: Store,
+    /// History waiting for the next neighbour build (insertion and migration detach it from
+    /// the lists, which are stale until then).
+    pub(super) pending: Option<HistoryRows>,
+    /// Owned slots sent as ghosts to each peer at the last rebuild, in send order.
+    pub(super) ghost_send: Vec<(u32, Vec<u32>)>,
+    /// Ghost slots refreshed from each peer every step, in the peer's send order, ordered by
+    /// peer. After a build only the ghosts some owned row references are kept here (and the
+    /// peer is told to send only those).
+    pub(super) ghost_recv: Vec<(u32, Vec<u32>)>,
+    pub(super) outbox: Vec<Envelope>,
+    pub(super) inbox: Vec<Envelope>,
+    pub work: RankWork,
+    /// CPU seconds of this step's balancing migration and rebuild (zero otherwise).
+    pub lb_migration_s: f64,
+    pub lb_rebuild_s: f64,
+    pub(super) d2: f64,
+    pub(super) vmax2: f64,
+    pub(super) kinetic: f64,
+    pub(super) mass: f64,
+    /// Particles this rank sent away at the last migration.
+    pub(super) migrated: u64,
+    pub(super) forces: ForceStats,
+    pub(super) build: BuildStats,
+    /// Particle counts per background cell, encoded for the allgather.
+    pub(super) counts: Vec<u8>,
+}
+
+impl Rank {
+    pub fn new(id: u32) -> Self {
+        Rank {
+            id,
+            ..Default::default()
+        }
+    }
+
+    /// Detaches the contact history from the lists (once; later calls keep the first export)
+    /// and drops the ghosts: needed before owned particles are added or removed.
+    pub(super) fn detach(&mut self) {
+        if self.pending.is_none() {
+            self.pending = Some(self.store.contacts.export_history(&self.store.p));
+        }
+        self.store.p.truncate_ghosts();
+        self.ghost_send.clear();
+        self.ghost_recv.clear();
+        self.inbox.clear();
+    }
+
+    /// Packs pos, vel, omega of every particle that is a ghost elsewhere, per peer. Runs
+    /// every step, so it writes fixed 72-byte records into a buffer sized once (per-field
+    /// pushes cost a third of a step on small ranks).
+    pub(super) fn pack_kinematics(&mut self) {
+        let p = &self.store.p;
+        for (peer, slots) in &self.ghost_send {
+            let mut buf = vec![0u8; 4 + slots.len() * KIN_BYTES];
+            buf[..4].copy_from_slice(&(slots.len() as u32).to_le_bytes());
+            for (rec, &s) in buf[4..].chunks_exact_mut(KIN_BYTES).zip(slots) {
+                let s = s as usize;
+                let vals = [p.pos[s], p.vel[s], p.omega[s]];
+                for (k, f) in rec.chunks_exact_mut(8).enumerate() {
+                    f.copy_from_slice(&vals[k / 3][k % 3].to_le_bytes());
+                }
+            }
+            self.outbox.push(Envelope {
+                peer: *peer,
+                bytes: buf,
+            });
+        }
+    }
+
+    /// Writes the received kinematics into the ghost slots.
+    pub(super) fn unpack_kinematics(&mut self) {
+        let inbox = std::mem::take(&mut self.inbox);
+        assert_eq!(
+            inbox.len(),
+            self.ghost_recv.len(),
+            "rank {}: ghost update from an unexpected set of peers",
+            self.id
+        );
+        let p = &mut self.store.p;
+        for (env, (peer, slots)) in inbox.iter().zip(&self.ghost_recv) {
+            assert_eq!(
+                env.peer, *peer,
+                "rank {}: ghost update out of order",
+                self.id
+            );
+            let n = slots.len();
+            let count = u32::from_le_bytes(env.bytes[..4].try_into().expect("4 bytes")) as usize;
+            assert!(
+                count == n && env.bytes.len() == 4 + n * KIN_BYTES,
+                "rank {}: ghost update from rank {peer} does not match",
+                self.id
+            );
+            for (rec, &s) in env.bytes[4..].chunks_exact(KIN_BYTES).zip(slots) {
+                let s = s as usize;
+                let mut v = [0.0f64; 9];
+                for (k, f) in rec.chunks_exact(8).enumerate() {
+                    v[k] = f64::from_le_bytes(f.try_into().expect("8 bytes"));
+                }
+                p.pos[s] = V3::new(v[0], v[1], v[2]);
+                p.vel[s] = V3::new(v[3], v[4], v[5]);
+                p.omega[s] = V3::new(v[6], v[7], v[8]);
+            }
+        }
+    }
+
+    /// Sends away the owned particles whose cell another rank owns, with their history.
+    pub(super) fn pack_migrants(&mut self, decomp: &Decomposition) {
+        self.detach();
+        self.migrated = 0;
+        let p = &self.store.p;
+        let n = p.n_owned;
+        let dest: Vec<u32> = (0..n).map(|i| decomp.owner_of(&p.pos[i])).collect();
+        if dest.iter().all(|&d| d == self.id) {
+            return;
+        }
+        let hist = self.pending.take().expect("history detached");
+        let mut writers: Vec<Option<(Writer, u32)>> = (0..decomp.ranks).map(|_| None).collect();
+        let mut remove = vec![false; n];
+        let mut keep = Vec::with_capacity(n);
+        for i in 0..n {
+            let d = dest[i];
+            if d == self.id {
+                keep.push(i);
+                continue;
+            }
+            remove[i] = true;
+            let (w, count) =
+                writers[d as usize].get_or_insert_with(|| (Writer::with_count_slot(), 0));
+            w.state(&p.state(i));
+            w.particle_history(&hist.row(i));
+            *count += 1;
+        }
+        for (d, w) in writers.into_iter().enumerate() {
+            if let Some((mut w, count)) = w {
+                w.set_count(count);
+                self.migrated += count as u64;
+                self.outbox.push(Envelope {
+                    peer: d as u32,
+                    bytes: w.buf,
+                });
+            }
+        }
+        self.store.p.remove_owned(&remove);
+        self.pending = Some(hist.permute(&keep));
+    }
+
+    /// Adopts the particles sent here and reorders the owned particles by neighbour cell.
+    pub(super) fn unpack_migrants(&mut self, ngrid: &CellGrid) {
+        let mut hist = self.pending.take().expect("history detached");
+        for env in std::mem::take(&mut self.inbox) {
+            let mut r = Reader::new(&env.bytes);
+            for _ in 0..r.u32() {
+                let s = r.state();
+                let h: ParticleHistory = r.particle_history();
+                self.store.p.push_owned(&s);
+                hist.push_row(&h);
+            }
+            debug_assert!(r.done());
+        }
+        self.pending = Some(self.store.sort_owned(ngrid, hist));
+    }
+
+    /// Sends a ghost copy of each owned particle to every rank that holds its cell as a
+    /// ghost cell (owns one of the 26 neighbouring cells).
+    pub(super) fn pack_ghosts(&mut self, decomp: &Decomposition) {
+        self.ghost_send.clear();
+        if decomp.ranks == 1 {
+            return;
+        }
+        let p = &self.store.p;
+        let mut writers: Vec<Option<(Writer, Vec<u32>)>> =
+            (0..decomp.ranks).map(|_| None).collect();
+        for i in 0..p.n_owned {
+            let halo = decomp.halo(decomp.grid.cell_of(&p.pos[i]));
+            if halo.is_empty() {
+                continue;
+            }
+            let s = p.state(i);
+            for &r in halo {
+                let (w, slots) = writers[r as usize]
+                    .get_or_insert_with(|| (Writer::with_count_slot(), Vec::new()));
+                w.state(&s);
+                slots.push(i as u32);
+            }
+        }
+        for (d, w) in writers.into_iter().enumerate() {
+            if let Some((mut w, slots)) = w {
+                w.set_count(slots.len() as u32);
+                self.outbox.push(Envelope {
+                    peer: d as u32,
+                    bytes: w.buf,
+                });
+                self.ghost_send.push((d as u32, slots));
+            }
+        }
+    }
+
+    /// Appends the received ghosts after the owned particles, in sender order.
+    pub(super) fn unpack_ghosts(&mut self) {
+        self.ghost_recv.clear();
+        for env in std::mem::take(&mut self.inbox) {
+            let mut r = Reader::new(&env.bytes);
+            let n = r.u32() as usize;
+            let start = self.store.p.len();
+            for _ in 0..n {
+                self.store.p.push_ghost(&r.state());
+            }
+            self.ghost_recv
+                .push((env.peer, (start as u32..(start + n) as u32).collect()));
+        }
+    }
+
+    /// After a build: keeps only the ghosts some owned row references and tells each peer
+    /// which of its ghosts to keep refreshing. The others stay in the store, stale but unused:
+    /// the force loop reads only listed pairs, and the next rebuild replaces every ghost.
+    pub(super) fn request_needed(&mut self) {
+        let n_owned = self.store.p.n_owned;
+        if self.ghost_recv.is_empty() {
+            return;
+        }
+        let mut used = vec![false; self.store.p.n_ghost()];
+        for &j in &self.store.contacts.nbr {
+            if j as usize >= n_owned {
+                used[j as usize - n_owned] = true;
+            }
+        }
+        for (peer, slots) in &mut self.ghost_recv {
+            let mut w = Writer::with_count_slot();
+            let mut kept = Vec::new();
+            for (k, &s) in slots.iter().enumerate() {
+                if used[s as usize - n_owned] {
+                    w.u32(k as u32);
+                    kept.push(s);
+                }
+            }
+            w.set_count(kept.len() as u32);
+            *slots = kept;
+            self.outbox.push(Envelope {
+                peer: *peer,
+                bytes: w.buf,
+            });
+        }
+        self.ghost_recv.retain(|(_, s)| !s.is_empty());
+    }
+
+    /// Applies the peers' answers from `request_needed`: each send list keeps only the
+    /// positions the peer asked for (an empty list is dropped on both sides).
+    pub(super) fn apply_needed(&mut self) {
+        if self.inbox.is_empty() {
+            return;
+        }
+        let inbox = std::mem::take(&mut self.inbox);
+        assert_eq!(
+            inbox.len(),
+            self.ghost_send.len(),
+            "rank {}: ghost requests from an unexpected set of peers",
+            self.id
+        );
+        for (env, (peer, slots)) in inbox.iter().zip(&mut self.ghost_send) {
+            assert_eq!(
+                env.peer, *peer,
+                "rank {}: ghost request out of order",
+                self.id
+            );
+            let mut r = Reader::new(&env.bytes);
+            let n = r.u32() as usize;
+            *slots = (0..n).map(|_| slots[r.u32() as usize]).collect();
+        }
+        self.ghost_send.retain(|(_, s)| !s.is_empty());
+    }
+
+    /// Builds the neighbour lists against owned and ghost particles, merging the history.
+    pub(super) fn build(&mut self, phys: &Physics, ngrid: &CellGrid, frames: &[WallFrame]) {
+        let hist = self.pending.take().expect("history detached");
+        self.build = self.store.build(phys, ngrid, frames, &hist);
+    }
+
+    /// Forces, then (if `kick`) the closing half kick, leaving the figures of the blow-up
+    /// check (largest squared speed, kinetic energy and mass) for the global reduction: the
+    /// energy bound is checked on the sums over all ranks, not per store, so whether a run
+    /// fails cannot depend on the decomposition.
+    pub(super) fn forces_kick(&mut self, phys: &Physics, frames: &[WallFrame], kick: bool) {
+        self.forces = self.store.forces(phys, frames);
+        if kick {
+            let k = integrate::kick_checked(&mut self.store.p, phys.gravity, 0.5 * phys.dt);
+            self.vmax2 = k.vmax2;
+            self.kinetic = k.kinetic;
+            self.mass = k.mass;
+        }
+    }
+
+    /// Particle counts of the owned particles per background cell, as sorted (cell, count)
+    /// pairs of u32, for the allgather.
+    pub(super) fn encode_counts(&mut self, grid: &CellGrid) {
+        let p = &self.store.p;
+        let mut cells: Vec<u32> = (0..p.n_owned)
+            .map(|i| grid.cell_of(&p.pos[i]) as u32)
+            .collect();
+        cells.sort_unstable();
+        let mut w = Writer::with_count_slot();
+        let mut runs = 0u32;
+        let mut k = 0;
+        while k < cells.len() {
+            let c = cells[k];
+            let mut e = k;
+            while e < cells.len() && cells[e] == c {
+                e += 1;
+            }
+            w.u32(c);
+            w.u32((e - k) as u32);
+            runs += 1;
+            k = e;
+        }
+        w.set_count(runs);
+        self.counts = w.buf;
+    }
+
+    /// Touching pairs this rank is responsible for counting: those whose lower-id particle it
+    /// owns (each contact across ranks is computed twice but counted once).
+    pub(super) fn own_contacts(&self) -> u64 {
+        let c = &self.store.contacts;
+        let n = self.store.p.n_owned as u32;
+        c.pairs
+            .iter()
+            .zip(&c.active)
+            .filter(|(&(a, _), &on)| on && a < n)
+            .count() as u64
+    }
+}

@@ -1,0 +1,451 @@
+//! The Parquet tables: rows built generically from anything serde can serialize, per-run part
+//! files written atomically, and their merge into one table per kind with polars.
+//!
+//! Layout of an experiment folder (see results/README.md for the columns):
+//!
+//! ```text
+//! results/<experiment>/
+//!   parts/<run id>/steps.parquet      written first
+//!   parts/<run id>/lb_events.parquet
+//!   parts/<run id>/runs.parquet       written last: its presence marks the run finished
+//!   failed/<run id>.json              a run that failed (error, parameters); retried next time
+//!   runs.parquet steps.parquet lb_events.parquet   merged from every finished part
+//!   manifest.json                     the planned runs of the last `dembal run`
+//!   report.md                         `dembal report`
+//! ```
+//!
+//! Flattening rules (so new fields of the simulator's records become columns by themselves):
+//! numbers become Int64 (integers) or Float64, strings Utf8, booleans Boolean, arrays of numbers
+//! List(Float64), other arrays their JSON text; a nested object `x` becomes columns `x_<key>`,
+//! except `metrics`, whose entries become `metric_<name>`. Every file is written under a
+//! temporary name and renamed, so no reader ever sees half a file.
+
+use crate::results::vtk::atomic_write;
+use polars::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The three tables, in the order a run writes its parts (runs last: the commit marker).
+pub const TABLES: [&str; 3] = ["steps", "lb_events", "runs"];
+
+/// The columns an lb_events table has even when no run balanced (the table is then empty):
+/// `balance::LbEvent`'s fields. A run that balanced writes whatever its events serialize to.
+pub fn lb_event_schema() -> Vec<(&'static str, DataType)> {
+    vec![
+        ("run_id", DataType::String),
+        ("step", DataType::Int64),
+        ("time", DataType::Float64),
+        ("reason", DataType::String),
+        ("imbalance_before", DataType::Float64),
+        ("imbalance_after", DataType::Float64),
+        ("spread_before", DataType::Float64),
+        ("migrated_particles", DataType::Int64),
+        ("moved_cells", DataType::Int64),
+        ("partition_s", DataType::Float64),
+        ("migration_s", DataType::Float64),
+        ("rebuild_s", DataType::Float64),
+        ("git_commit", DataType::String),
+        ("git_dirty", DataType::Boolean),
+        ("host", DataType::String),
+        ("cpu", DataType::String),
+        ("dembal_version", DataType::String),
+        ("started_utc", DataType::String),
+    ]
+}
+
+/// One value of a row.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Cell {
+    Null,
+    Bool(bool),
+    Int(i64),
+    Float(f64),
+    Str(String),
+    List(Vec<f64>),
+}
+
+impl From<&toml::Value> for Cell {
+    fn from(v: &toml::Value) -> Self {
+        match v {
+            toml::Value::String(s) => Cell::Str(s.clone()),
+            toml::Value::Integer(i) => Cell::Int(*i),
+            toml::Value::Float(f) => Cell::Float(*f),
+            toml::Value::Boolean(b) => Cell::Bool(*b),
+            toml::Value::Datetime(d) => Cell::Str(d.to_string()),
+            other => Cell::Str(crate::runner::identity::canonical_json(other)),
+        }
+    }
+}
+
+/// A row: named cells in column order.
+#[derive(Clone, Debug, Default)]
+pub struct Row(pub Vec<(String, Cell)>);
+
+impl Row {
+    pub fn has(&self, name: &str) -> bool {
+        self.0.iter().any(|(k, _)| k == name)
+    }
+    /// Adds a cell; a name already taken gets the prefix `dup` (`dup_<name>`), so nothing is
+    /// silently lost.
+    pub fn push(&mut self, name: impl Into<String>, cell: Cell) {
+        self.push_prefixed("dup_", name, cell)
+    }
+    fn push_prefixed(&mut self, prefix: &str, name: impl Into<String>, cell: Cell) {
+        let mut name = name.into();
+        while self.has(&name) {
+            name = format!("{prefix}{name}");
+        }
+        self.0.push((name, cell));
+    }
+    pub fn str(&mut self, name: &str, v: impl Into<String>) {
+        self.push(name, Cell::Str(v.into()));
+    }
+    /// Adds every field of a serialized record (an object) by the flattening rules; a field
+    /// whose column is already taken (a parameter column) gets the prefix `summary_`.
+    pub fn push_json(&mut self, v: &serde_json::Value) {
+        let mut cells = Vec::new();
+        flatten_json("", v, &mut cells);
+        for (k, c) in cells {
+            self.push_prefixed("summary_", k, c);
+        }
+    }
+}
+
+/// The flattening rules, for one value under column name `name`.
+pub fn flatten_json(name: &str, v: &serde_json::Value, out: &mut Vec<(String, Cell)>) {
+    use serde_json::Value as J;
+    match v {
+        J::Null => out.push((name.to_string(), Cell::Null)),
+        J::Bool(b) => out.push((name.to_string(), Cell::Bool(*b))),
+        J::Number(n) => {
+            let c = match n.as_i64() {
+                Some(i) => Cell::Int(i),
+                None => Cell::Float(n.as_f64().unwrap_or(f64::NAN)),
+            };
+            out.push((name.to_string(), c));
+        }
+        J::String(s) => out.push((name.to_string(), Cell::Str(s.clone()))),
+        J::Array(a) if a.iter().all(|x| x.is_number()) => out.push((
+            name.to_string(),
+            Cell::List(a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect()),
+        )),
+        J::Array(_) => out.push((name.to_string(), Cell::Str(v.to_string()))),
+        J::Object(m) => {
+            for (k, x) in m {
+                let sub = match name {
+                    "" => k.clone(),
+                    "metrics" => format!("metric_{k}"),
+                    p => format!("{p}_{k}"),
+                };
+                flatten_json(&sub, x, out);
+            }
+        }
+    }
+}
+
+/// The dtype a column of cells gets (see the module docs); `None` when every cell is null.
+fn column_dtype<'a>(cells: impl Iterator<Item = &'a Cell>) -> Option<DataType> {
+    let mut t: Option<DataType> = None;
+    for c in cells {
+        let d = match c {
+            Cell::Null => continue,
+            Cell::Bool(_) => DataType::Boolean,
+            Cell::Int(_) => DataType::Int64,
+            Cell::Float(_) => DataType::Float64,
+            Cell::Str(_) => DataType::String,
+            Cell::List(_) => DataType::List(Box::new(DataType::Float64)),
+        };
+        t = Some(match t {
+            None => d,
+            Some(prev) => supertype(&prev, &d),
+        });
+    }
+    t
+}
+
+/// The common type of two column types: equal stays, Int64 with Float64 is Float64, anything
+/// else is String.
+pub fn supertype(a: &DataType, b: &DataType) -> DataType {
+    if a == b {
+        return a.clone();
+    }
+    match (a, b) {
+        (DataType::Null, x) | (x, DataType::Null) => x.clone(),
+        (DataType::Int64, DataType::Float64) | (DataType::Float64, DataType::Int64) => {
+            DataType::Float64
+        }
+        _ => DataType::String,
+    }
+}
+
+fn cell_text(c: &Cell) -> Option<String> {
+    match c {
+        Cell::Null => None,
+        Cell::Bool(b) => Some(b.to_string()),
+        Cell::Int(i) => Some(i.to_string()),
+        Cell::Float(f) => Some(f.to_string()),
+        Cell::Str(s) => Some(s.clone()),
+        Cell::List(l) => Some(serde_json::to_string(l).unwrap_or_default()),
+    }
+}
+
+fn build_column(name: &str, cells: &[&Cell], dtype: &DataType) -> Column {
+    let name = PlSmallStr::from(name);
+    match dtype {
+        DataType::Boolean => Column::new(
+            name,
+            cells
+                .iter()
+                .map(|c| {
+                    if let Cell::Bool(b) = c {
+                        Some(*b)
+                    } else {
+                        None
+                    }
+                })
+                .collect::<Vec<_>>(),
+        ),
+        DataType::Int64 => Column::new(
+            name,
+            cells
+                .iter()
+                .map(|c| if let Cell::Int(i) = c { Some(*i) } else { None })
+                .collect::<Vec<_>>(),
+        ),
+        DataType::Float64 => Column::new(
+            name,
+            cells
+                .iter()
+                .map(|c| match c {
+                    Cell::Float(f) => Some(*f),
+                    Cell::Int(i) => Some(*i as f64),
+                    _ => None,
+                })
+                .collect::<Vec<_>>(),
+        ),
+        DataType::List(_) => {
+            let v: Vec<Option<Series>> = cells
+                .iter()
+                .map(|c| {
+                    if let Cell::List(l) = c {
+                        Some(Series::new(PlSmallStr::EMPTY, l.as_slice()))
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            let mut s = Series::new(name.clone(), v);
+            if s.dtype() != dtype {
+                s = s.cast(dtype).unwrap_or(s);
+            }
+            s.into()
+        }
+        _ => Column::new(name, cells.iter().map(|c| cell_text(c)).collect::<Vec<_>>()),
+    }
+}
+
+/// A frame of rows: columns in order of first appearance, a cell missing from a row is null.
+/// `fixed` gives the type of columns that may be all null (and adds them when absent).
+pub fn frame(rows: &[Row], fixed: &[(&str, DataType)]) -> PolarsResult<DataFrame> {
+    let mut names: Vec<String> = Vec::new();
+    for (n, _) in fixed {
+        names.push(n.to_string());
+    }
+    for r in rows {
+        for (k, _) in &r.0 {
+            if !names.contains(k) {
+                names.push(k.clone());
+            }
+        }
+    }
+    let null = Cell::Null;
+    let mut columns = Vec::with_capacity(names.len());
+    for name in &names {
+        let cells: Vec<&Cell> = rows
+            .iter()
+            .map(|r| {
+                r.0.iter()
+                    .find(|(k, _)| k == name)
+                    .map(|(_, c)| c)
+                    .unwrap_or(&null)
+            })
+            .collect();
+        let fixed_type = fixed
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, t)| t.clone());
+        let dtype = match (column_dtype(cells.iter().copied()), fixed_type) {
+            (Some(d), _) => d,
+            (None, Some(f)) => f,
+            (None, None) => DataType::Float64,
+        };
+        columns.push(build_column(name, &cells, &dtype));
+    }
+    DataFrame::new(rows.len(), columns)
+}
+
+/// Writes a frame as Parquet under a temporary name, then renames it into place.
+pub fn write_parquet(path: &Path, df: &mut DataFrame) -> anyhow::Result<()> {
+    let mut buf = Vec::new();
+    ParquetWriter::new(&mut buf).finish(df)?;
+    atomic_write(path, &buf).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+}
+
+pub fn read_parquet(path: &Path) -> anyhow::Result<DataFrame> {
+    let f = std::fs::File::open(path)
+        .map_err(|e| anyhow::anyhow!("opening {}: {e}", path.display()))?;
+    ParquetReader::new(f)
+        .finish()
+        .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))
+}
+
+/// The folder of one run's part files.
+pub fn part_dir(dir: &Path, id: &str) -> PathBuf {
+    dir.join("parts").join(id)
+}
+
+/// True when the run's parts are complete (its runs part, written last, exists).
+pub fn part_finished(dir: &Path, id: &str) -> bool {
+    part_dir(dir, id).join("runs.parquet").is_file()
+}
+
+/// Writes one run's part files: `frames` in [`TABLES`] order, the runs part last.
+pub fn write_parts(
+    dir: &Path,
+    id: &str,
+    steps: &mut DataFrame,
+    lb_events: &mut DataFrame,
+    runs: &mut DataFrame,
+) -> anyhow::Result<()> {
+    let pd = part_dir(dir, id);
+    std::fs::create_dir_all(&pd)?;
+    write_parquet(&pd.join("steps.parquet"), steps)?;
+    write_parquet(&pd.join("lb_events.parquet"), lb_events)?;
+    write_parquet(&pd.join("runs.parquet"), runs)
+}
+
+/// Removes what an interrupted run left behind: temporary files, and part folders without
+/// their runs part (an unfinished run; it is redone). Returns how many folders went.
+pub fn clean_partial(dir: &Path) -> std::io::Result<usize> {
+    let mut removed = 0;
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().ends_with(".tmp") {
+                std::fs::remove_file(e.path())?;
+            }
+        }
+    }
+    let parts = dir.join("parts");
+    if let Ok(entries) = std::fs::read_dir(&parts) {
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() && !p.join("runs.parquet").is_file() {
+                std::fs::remove_dir_all(&p)?;
+                removed += 1;
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// The ids of every finished part in an experiment folder, sorted.
+pub fn finished_parts(dir: &Path) -> Vec<String> {
+    let mut ids: Vec<String> = std::fs::read_dir(dir.join("parts"))
+        .map(|rd| {
+            rd.flatten()
+                .filter(|e| e.path().join("runs.parquet").is_file())
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    ids.sort();
+    ids
+}
+
+/// Concatenates frames whose columns may differ: a missing column is null, a column whose
+/// type differs between frames gets the common type (all-null columns do not vote).
+pub fn concat(frames: Vec<DataFrame>) -> PolarsResult<DataFrame> {
+    let mut types: Vec<(PlSmallStr, DataType)> = Vec::new();
+    for df in &frames {
+        for c in df.columns() {
+            let voting = c.null_count() < c.len() || c.is_empty();
+            match types.iter_mut().find(|(n, _)| n == c.name()) {
+                None => types.push((
+                    c.name().clone(),
+                    if voting {
+                        c.dtype().clone()
+                    } else {
+                        DataType::Null
+                    },
+                )),
+                Some((_, t)) if voting => *t = supertype(t, c.dtype()),
+                _ => {}
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(frames.len());
+    for mut df in frames {
+        for (name, t) in &types {
+            let t = if *t == DataType::Null {
+                DataType::Float64
+            } else {
+                t.clone()
+            };
+            if let Some(c) = df.column(name.as_str()).ok().cloned() {
+                if c.dtype() != &t {
+                    let cast = c.cast(&t)?;
+                    df.replace(name.as_str(), cast)?;
+                }
+            }
+        }
+        out.push(df);
+    }
+    if out.is_empty() {
+        return Ok(DataFrame::empty());
+    }
+    polars::functions::concat_df_diagonal(&out)
+}
+
+/// Row counts of the merged tables.
+#[derive(Clone, Debug, Default)]
+pub struct Merged {
+    pub runs: usize,
+    pub steps: usize,
+    pub lb_events: usize,
+}
+
+/// Merges every finished part into `runs.parquet`, `steps.parquet` and `lb_events.parquet`.
+pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
+    let ids = finished_parts(dir);
+    let mut merged = Merged::default();
+    for table in TABLES {
+        let mut frames = Vec::new();
+        for id in &ids {
+            let p = part_dir(dir, id).join(format!("{table}.parquet"));
+            if p.is_file() {
+                frames.push(read_parquet(&p)?);
+            }
+        }
+        // Empty parts add nothing but their columns; keep them only if all are empty.
+        if frames.iter().any(|f| f.height() > 0) {
+            frames.retain(|f| f.height() > 0);
+        } else {
+            frames.truncate(1);
+        }
+        let mut df = if frames.is_empty() {
+            let fixed: Vec<(&str, DataType)> = match table {
+                "lb_events" => lb_event_schema(),
+                _ => vec![("run_id", DataType::String)],
+            };
+            frame(&[], &fixed)?
+        } else {
+            concat(frames)?
+        };
+        match table {
+            "runs" => merged.runs = df.height(),
+            "steps" => merged.steps = df.height(),
+            _ => merged.lb_events = df.height(),
+        }
+        write_parquet(&dir.join(format!("{table}.parquet")), &mut df)?;
+    }
+    Ok(merged)
+}

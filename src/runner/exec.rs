@@ -1,0 +1,358 @@
+//! Executing a plan: skip what finished, run the rest on `--jobs` threads (each run
+//! single-threaded), write each run's part files (runs part last), record failures, merge.
+//!
+//! A run is finished when `parts/<id>/runs.parquet` exists. A failed run leaves only
+//! `failed/<id>.json` (its error and parameters), is never a row of the tables and is tried
+//! again by the next `dembal run`; one failure does not stop the others unless `fail_fast`.
+
+use super::progress::Reporter;
+use super::spec::{lookup, Experiment, Plan, RunSpec};
+use crate::results::provenance::{utc_now, Provenance};
+use crate::results::tables::{self, frame, lb_event_schema, Cell, Merged, Row};
+use crate::results::vtk::atomic_write;
+use crate::sim::{self, SimOptions, SimOutcome};
+use anyhow::Context;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+#[derive(Clone, Debug)]
+pub struct ExecOptions {
+    pub jobs: usize,
+    pub fail_fast: bool,
+    /// No progress output (failures are still printed).
+    pub quiet: bool,
+}
+
+/// A run that failed: id, label, error.
+#[derive(Clone, Debug)]
+pub struct Failure {
+    pub id: String,
+    pub label: String,
+    pub error: String,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct ExecOutcome {
+    pub planned: usize,
+    /// Finished before this invocation.
+    pub skipped: usize,
+    pub passed: usize,
+    pub failed: Vec<Failure>,
+    /// Not started because of `fail_fast`.
+    pub not_run: usize,
+    pub merged: Merged,
+    pub wall_s: f64,
+}
+
+impl ExecOutcome {
+    pub fn all_passed(&self) -> bool {
+        self.failed.is_empty() && self.not_run == 0
+    }
+}
+
+/// The column name of a dotted parameter key: dots become underscores.
+pub fn column_name(key: &str) -> String {
+    key.replace('.', "_")
+}
+
+/// The balancing events of a run as serialized records (flattened like every record, so a new
+/// field of `LbEvent` becomes a column by itself).
+fn lb_event_values(out: &SimOutcome) -> anyhow::Result<Vec<serde_json::Value>> {
+    Ok(out
+        .lb_events
+        .iter()
+        .map(serde_json::to_value)
+        .collect::<Result<_, _>>()?)
+}
+
+/// Runs every unfinished run of `plan`, writes their parts under `exp.output` and merges the
+/// tables.
+pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Result<ExecOutcome> {
+    let t0 = Instant::now();
+    let dir = exp.output.as_path();
+    std::fs::create_dir_all(dir.join("parts"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(dir.join("failed"))?;
+    let _lock = lock(dir)?;
+    let cleaned =
+        tables::clean_partial(dir).with_context(|| format!("cleaning {}", dir.display()))?;
+    write_manifest(exp, plan, dir)?;
+    let prov = Provenance::gather();
+    let todo: Vec<&RunSpec> = plan
+        .runs
+        .iter()
+        .filter(|r| !tables::part_finished(dir, &r.id))
+        .collect();
+    let mut outcome = ExecOutcome {
+        planned: plan.runs.len(),
+        skipped: plan.runs.len() - todo.len(),
+        ..Default::default()
+    };
+    let reporter = Reporter::new(todo.len() as u64, opts.quiet);
+    reporter.println(&format!(
+        "{}: {} runs, {} already finished, {} to do on {} job(s){} -> {}",
+        exp.name,
+        plan.runs.len(),
+        outcome.skipped,
+        todo.len(),
+        opts.jobs,
+        if cleaned > 0 {
+            format!(", {cleaned} unfinished part(s) removed")
+        } else {
+            String::new()
+        },
+        dir.display()
+    ));
+
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let failures = Mutex::new(Vec::new());
+    let passed = AtomicUsize::new(0);
+    let started = AtomicUsize::new(0);
+    let jobs = opts.jobs.max(1).min(todo.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| loop {
+                if stop.load(Ordering::SeqCst) {
+                    break;
+                }
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(spec) = todo.get(i) else { break };
+                started.fetch_add(1, Ordering::SeqCst);
+                let label = spec.label();
+                let steps = (spec.scene.end_time / spec.scene.phys.dt).round() as u64;
+                let line = reporter.run_started(&spec.id, &label, steps);
+                let t = Instant::now();
+                let result = run_one(exp, plan, spec, &prov, opts.jobs);
+                let secs = t.elapsed().as_secs_f64();
+                match result {
+                    Ok(()) => {
+                        passed.fetch_add(1, Ordering::SeqCst);
+                        reporter.run_finished(line, &spec.id, &label, secs, None);
+                    }
+                    Err(e) => {
+                        let error = format!("{e:#}");
+                        reporter.run_finished(line, &spec.id, &label, secs, Some(&error));
+                        failures.lock().expect("no poisoned lock").push(Failure {
+                            id: spec.id.clone(),
+                            label,
+                            error,
+                        });
+                        if opts.fail_fast {
+                            stop.store(true, Ordering::SeqCst);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    reporter.finish();
+    outcome.passed = passed.into_inner();
+    outcome.failed = failures.into_inner().expect("no poisoned lock");
+    outcome.not_run = todo.len() - started.into_inner();
+    outcome.merged =
+        tables::merge(dir).with_context(|| format!("merging the tables of {}", dir.display()))?;
+    outcome.wall_s = t0.elapsed().as_secs_f64();
+    Ok(outcome)
+}
+
+/// An exclusive advisory lock on `<dir>/.lock`, held while the value lives: a second
+/// `dembal run` on the same folder would remove this one's unfinished parts as stale.
+fn lock(dir: &Path) -> anyhow::Result<std::fs::File> {
+    use std::os::fd::AsRawFd;
+    let path = dir.join(".lock");
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    // SAFETY: flock on a file descriptor this function owns; no memory is shared.
+    let rc = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    anyhow::ensure!(
+        rc == 0,
+        "another `dembal run` is using {} (its lock {} is held)",
+        dir.display(),
+        path.display()
+    );
+    Ok(f)
+}
+
+/// Runs one spec and writes its parts, or its failure marker.
+fn run_one(
+    exp: &Experiment,
+    plan: &Plan,
+    spec: &RunSpec,
+    prov: &Provenance,
+    jobs: usize,
+) -> anyhow::Result<()> {
+    let dir = exp.output.as_path();
+    let started = utc_now();
+    let t = Instant::now();
+    let opts = SimOptions {
+        quiet: true,
+        vtu: Some(false),
+    };
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        sim::run(&spec.scene, &opts)
+    }));
+    let outcome = match result {
+        Ok(Ok(out)) => Ok(out),
+        Ok(Err(e)) => Err(anyhow::anyhow!("{e}")),
+        Err(panic) => {
+            let msg = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()));
+            Err(anyhow::anyhow!(
+                "panicked: {}",
+                msg.unwrap_or_else(|| "(no message)".into())
+            ))
+        }
+    };
+    let failed_marker = dir.join("failed").join(format!("{}.json", spec.id));
+    match outcome {
+        Ok(out) => {
+            write_run(
+                exp,
+                plan,
+                spec,
+                prov,
+                jobs,
+                &started,
+                t.elapsed().as_secs_f64(),
+                &out,
+            )?;
+            if failed_marker.exists() {
+                std::fs::remove_file(&failed_marker)?;
+            }
+            Ok(())
+        }
+        Err(e) => {
+            let mut v = serde_json::json!({
+                "run_id": spec.id,
+                "config_id": spec.config_id,
+                "experiment": exp.name,
+                "matrix": spec.matrix,
+                "case": spec.case,
+                "params": serde_json::from_str::<serde_json::Value>(&spec.params_json()).unwrap_or_default(),
+                "repeat": spec.repeat,
+                "seed": spec.seed,
+                "error": format!("{e:#}"),
+                "started_utc": started,
+                "failed_utc": utc_now(),
+                "sim_command": spec.sim_command(),
+            });
+            if let (Some(m), Ok(serde_json::Value::Object(p))) =
+                (v.as_object_mut(), serde_json::to_value(prov))
+            {
+                m.extend(p);
+            }
+            let text = serde_json::to_string_pretty(&v)?;
+            atomic_write(&failed_marker, text.as_bytes())
+                .with_context(|| format!("writing {}", failed_marker.display()))?;
+            Err(e)
+        }
+    }
+}
+
+fn provenance_cells(row: &mut Row, prov: &serde_json::Value, started: &str) {
+    row.push_json(prov);
+    row.str("started_utc", started);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_run(
+    exp: &Experiment,
+    plan: &Plan,
+    spec: &RunSpec,
+    prov: &Provenance,
+    jobs: usize,
+    started: &str,
+    run_wall_s: f64,
+    out: &SimOutcome,
+) -> anyhow::Result<()> {
+    let prov = serde_json::to_value(prov)?;
+    let mut run = Row::default();
+    run.str("run_id", &spec.id);
+    run.str("config_id", &spec.config_id);
+    run.str("experiment", &exp.name);
+    run.str("matrix", &spec.matrix);
+    run.str("case", &spec.case);
+    run.push("repeat", Cell::Int(spec.repeat as i64));
+    run.push("seed", Cell::Int(spec.seed as i64));
+    for key in &plan.param_keys {
+        let cell = lookup(&spec.scene.doc, key)
+            .map(Cell::from)
+            .unwrap_or(Cell::Null);
+        run.push(column_name(key), cell);
+    }
+    run.str("params", spec.params_json());
+    run.str("scene_file", spec.scene_file.display().to_string());
+    run.str("sim_command", spec.sim_command());
+    run.push("jobs", Cell::Int(jobs as i64));
+    run.push_json(&serde_json::to_value(&out.summary)?);
+    run.push("run_wall_s", Cell::Float(run_wall_s));
+    provenance_cells(&mut run, &prov, started);
+    run.str("finished_utc", utc_now());
+
+    let mut steps = Vec::with_capacity(out.steps.len());
+    for rec in &out.steps {
+        let mut r = Row::default();
+        r.str("run_id", &spec.id);
+        r.push_json(&serde_json::to_value(rec)?);
+        provenance_cells(&mut r, &prov, started);
+        steps.push(r);
+    }
+    let mut events = Vec::new();
+    for ev in lb_event_values(out)? {
+        let mut r = Row::default();
+        r.str("run_id", &spec.id);
+        r.push_json(&ev);
+        provenance_cells(&mut r, &prov, started);
+        events.push(r);
+    }
+    let lb_fixed = if events.is_empty() {
+        lb_event_schema()
+    } else {
+        Vec::new()
+    };
+    let mut steps = frame(&steps, &[])?;
+    let mut events = frame(&events, &lb_fixed)?;
+    let mut runs = frame(&[run], &[])?;
+    tables::write_parts(&exp.output, &spec.id, &mut steps, &mut events, &mut runs)
+}
+
+/// `manifest.json`: the runs of this plan (id, parameters, command), for people and scripts.
+fn write_manifest(exp: &Experiment, plan: &Plan, dir: &Path) -> anyhow::Result<()> {
+    let runs: Vec<serde_json::Value> = plan
+        .runs
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "run_id": r.id,
+                "config_id": r.config_id,
+                "matrix": r.matrix,
+                "case": r.case,
+                "params": serde_json::from_str::<serde_json::Value>(&r.params_json()).unwrap_or_default(),
+                "repeat": r.repeat,
+                "seed": r.seed,
+                "sim_command": r.sim_command(),
+            })
+        })
+        .collect();
+    let v = serde_json::json!({
+        "experiment": exp.name,
+        "file": exp.file.display().to_string(),
+        "written_utc": utc_now(),
+        "param_keys": plan.param_keys,
+        "runs": runs,
+    });
+    atomic_write(
+        &dir.join("manifest.json"),
+        serde_json::to_string_pretty(&v)?.as_bytes(),
+    )
+    .context("writing manifest.json")
+}

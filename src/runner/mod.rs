@@ -1,0 +1,58 @@
+//! The experiment runner: reads experiment files (`spec`), gives every run an id (`identity`),
+//! executes the runs with resume and progress (`exec`, `progress`) and hands the records to
+//! `results` for the tables. It knows specs and files, never physics: a scene key is a dotted
+//! path that `config` validates, and a run is one call of `sim::run`.
+
+pub mod exec;
+pub mod identity;
+pub mod progress;
+pub mod spec;
+
+pub use exec::{execute, ExecOptions, ExecOutcome};
+pub use spec::{load, Experiment, Plan, RunSpec};
+
+use std::fmt::Write as _;
+
+/// The `--dry-run` listing: one line per run (id, state, matrix, parameters).
+pub fn listing(exp: &Experiment, plan: &Plan) -> String {
+    let mut s = String::new();
+    let mut done = 0;
+    for r in &plan.runs {
+        let finished = crate::results::tables::part_finished(&exp.output, &r.id);
+        let failed = exp
+            .output
+            .join("failed")
+            .join(format!("{}.json", r.id))
+            .is_file();
+        done += usize::from(finished);
+        let state = if finished {
+            "done"
+        } else if failed {
+            "failed"
+        } else {
+            "todo"
+        };
+        let _ = writeln!(
+            s,
+            "{}  {state:<6}  matrix {}  {}",
+            r.id,
+            r.matrix,
+            r.label()
+        );
+    }
+    let _ = writeln!(
+        s,
+        "{}: {} runs ({} finished, {} to do){} -> {}",
+        exp.name,
+        plan.runs.len(),
+        done,
+        plan.runs.len() - done,
+        if plan.duplicates > 0 {
+            format!(", {} duplicate combination(s) dropped", plan.duplicates)
+        } else {
+            String::new()
+        },
+        exp.output.display()
+    );
+    s
+}

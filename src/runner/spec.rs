@@ -1,0 +1,754 @@
+//! Experiment files: which scenes, which matrix of scene keys, how many repeats. This module
+//! reads the file, applies `--set` to it, expands the matrices into planned runs and resolves
+//! every run into a validated scene with its id. It knows file formats, never physics: a scene
+//! key is just a dotted path, validated by `config::scene` exactly as `dembal sim --set` would.
+//!
+//! ```toml
+//! name = "quick"                      # folder name: results/<name> unless `output` is given
+//! repeats = 1                         # per combination (a matrix may override)
+//! seed_mode = "vary"                  # "vary": repeat r > 0 runs with seed + r; "fixed": same seed
+//! [scenes]                            # the `case` axis values, paths relative to this file
+//! packing = "scenes/packing-quick.toml"
+//! [set]                               # scene keys applied to every run
+//! end_time = 0.02
+//! [[matrix]]
+//! name = "main"
+//! [matrix.axes]                       # cartesian product; keys are dotted scene keys
+//! "balance.scheme" = ["none", "once"]
+//! balance.ranks = [2, 4]              # bare dotted keys are the same thing
+//! [[matrix.zip]]                      # values that vary together (one axis)
+//! "balance.alpha" = [1.0, 0.5]
+//! "balance.beta" = [0.0, 0.5]
+//! [[matrix.exclude]]                  # drop combinations matching all of these
+//! "balance.scheme" = "none"
+//! "balance.ranks" = 4
+//! [[matrix.include]]                  # an extra run, exactly these keys
+//! "balance.scheme" = "dynamic"
+//! ```
+//!
+//! Rules:
+//! - `--set key=value` edits this document before it is read (keys as in the file, e.g.
+//!   `matrix.0.axes.balance.ranks=[2]`, `set.end_time=0.01`, `repeats=3`); a scene key for
+//!   every run is therefore `--set set.<key>=value`. One rule, no guessing which file is meant.
+//! - A run's scene is its `[scenes]` file with `[set]`, then its matrix values, applied as
+//!   `dembal sim --set` overrides; repeats of seed mode "vary" add `seed = seed + r`.
+//! - No `case` axis: every scene of `[scenes]`. Exclude rows name axis keys only (a row that
+//!   cannot match is a typo); include rows are extra runs with exactly their keys (and every
+//!   scene when they name no `case`), not filtered by exclude rows.
+//! - Combinations that resolve to the same scene (same id) run once.
+//! - `output` (default `results/<name>`) is relative to the current directory.
+//! - Every run's scene is loaded and validated by `plan` before anything runs.
+
+use super::identity::{canonical_json, run_id};
+use crate::config::{self, overrides, ConfigError, Scene};
+use serde::Deserialize;
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::{Path, PathBuf};
+
+/// One assignment of values to dotted keys (a point of a matrix, or an exclude/include row).
+pub type Assignment = BTreeMap<String, toml::Value>;
+
+/// The special axis naming a scene of `[scenes]`.
+pub const CASE: &str = "case";
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct RawExperiment {
+    name: String,
+    #[serde(default)]
+    description: Option<String>,
+    #[serde(default)]
+    output: Option<String>,
+    #[serde(default)]
+    scenes: BTreeMap<String, String>,
+    #[serde(default)]
+    set: toml::Table,
+    #[serde(default)]
+    repeats: Option<u32>,
+    #[serde(default)]
+    seed_mode: Option<String>,
+    #[serde(default)]
+    matrix: Vec<RawMatrix>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct RawMatrix {
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    axes: toml::Table,
+    #[serde(default)]
+    zip: Vec<toml::Table>,
+    #[serde(default)]
+    exclude: Vec<toml::Table>,
+    #[serde(default)]
+    include: Vec<toml::Table>,
+    #[serde(default)]
+    repeats: Option<u32>,
+}
+
+/// How the repeats of one combination differ.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SeedMode {
+    /// Repeat `r` runs with the scene's `seed + r` (repeat 0 is the scene as written).
+    Vary,
+    /// Every repeat runs the same scene: the spread is timing noise only.
+    Fixed,
+}
+
+/// One axis of a matrix: a key with its values, or several keys zipped together.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axis {
+    pub keys: Vec<String>,
+    /// One row per point of the axis, a value per key.
+    pub rows: Vec<Vec<toml::Value>>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Matrix {
+    pub index: usize,
+    pub name: String,
+    pub axes: Vec<Axis>,
+    pub exclude: Vec<Assignment>,
+    pub include: Vec<Assignment>,
+    pub repeats: u32,
+}
+
+/// A validated experiment file.
+#[derive(Clone, Debug)]
+pub struct Experiment {
+    pub file: PathBuf,
+    pub name: String,
+    pub description: String,
+    pub output: PathBuf,
+    /// Case name -> scene file (resolved against the experiment file's folder).
+    pub scenes: BTreeMap<String, PathBuf>,
+    /// Scene keys set for every run, before the matrix values.
+    pub set: Assignment,
+    pub seed_mode: SeedMode,
+    pub matrices: Vec<Matrix>,
+}
+
+/// A point of a matrix before its scene is loaded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannedRun {
+    pub matrix: String,
+    pub case: String,
+    /// The matrix values of this run (without `case`).
+    pub params: Assignment,
+    pub repeat: u32,
+}
+
+/// A run ready to execute: its validated scene and its identity.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    pub id: String,
+    /// The id of repeat 0 of the same combination: groups repeats.
+    pub config_id: String,
+    pub matrix: String,
+    pub case: String,
+    pub scene_file: PathBuf,
+    pub params: Assignment,
+    pub repeat: u32,
+    pub seed: u64,
+    /// The overrides, as `dembal sim SCENE --set ...` would take them.
+    pub sets: Vec<String>,
+    pub scene: Scene,
+}
+
+impl RunSpec {
+    /// `case=packing balance.ranks=4 ...`: a one-line label for logs.
+    pub fn label(&self) -> String {
+        let mut s = format!("{CASE}={}", self.case);
+        for (k, v) in &self.params {
+            s.push(' ');
+            s.push_str(k);
+            s.push('=');
+            s.push_str(&short_value(v));
+        }
+        if self.repeat > 0 {
+            s.push_str(&format!(" repeat={}", self.repeat));
+        }
+        s
+    }
+
+    /// The equivalent single-run command line.
+    pub fn sim_command(&self) -> String {
+        let mut s = format!("dembal sim {}", self.scene_file.display());
+        for set in &self.sets {
+            s.push_str(" --set '");
+            s.push_str(set);
+            s.push('\'');
+        }
+        s
+    }
+
+    /// The matrix values as canonical JSON, `case` included (the `params` column).
+    pub fn params_json(&self) -> String {
+        let mut t = toml::Table::new();
+        t.insert(CASE.to_string(), toml::Value::String(self.case.clone()));
+        for (k, v) in &self.params {
+            t.insert(k.clone(), v.clone());
+        }
+        canonical_json(&toml::Value::Table(t))
+    }
+}
+
+/// Every run of an experiment, deduplicated by id, in matrix order.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub runs: Vec<RunSpec>,
+    /// Combinations that resolved to the id of an earlier one and were dropped.
+    pub duplicates: usize,
+    /// Every dotted scene key that an axis, an include row or `[set]` names, in order: the
+    /// parameter columns of the runs table.
+    pub param_keys: Vec<String>,
+}
+
+fn short_value(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+fn err(file: &str, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
+    ConfigError {
+        file: file.to_string(),
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+/// Reads an experiment file and applies `--set` overrides to it.
+pub fn load(path: &Path, sets: &[String]) -> Result<Experiment, ConfigError> {
+    let file = path.display().to_string();
+    let text =
+        std::fs::read_to_string(path).map_err(|e| err(&file, "", format!("cannot read: {e}")))?;
+    parse(path, &text, sets)
+}
+
+/// Parses experiment text; `path` names the file and anchors its relative scene paths.
+pub fn parse(path: &Path, text: &str, sets: &[String]) -> Result<Experiment, ConfigError> {
+    let file = path.display().to_string();
+    let mut doc: toml::Value = toml::from_str(text).map_err(|e| err(&file, "", e.to_string()))?;
+    normalize(&file, &mut doc)?;
+    overrides::apply_all(&file, &mut doc, sets)?;
+    let raw: RawExperiment = config::from_value(&file, doc).map_err(|mut e| {
+        if sets.iter().any(|s| s.split(['.', '=']).next().map(str::trim) == Some(e.key.as_str())) {
+            e.message.push_str(" (--set edits the experiment file; a scene key for every run is --set set.KEY=VALUE)");
+        }
+        e
+    })?;
+    resolve(path, &file, raw)
+}
+
+/// The tables whose keys are dotted scene keys.
+fn key_tables(doc: &mut toml::Value) -> Vec<(String, &mut toml::Value)> {
+    let mut out = Vec::new();
+    let Some(top) = doc.as_table_mut() else {
+        return out;
+    };
+    for (name, v) in top.iter_mut() {
+        match name.as_str() {
+            "set" => out.push(("set".to_string(), v)),
+            "matrix" => {
+                let Some(ms) = v.as_array_mut() else { continue };
+                for (i, m) in ms.iter_mut().enumerate() {
+                    let Some(mt) = m.as_table_mut() else { continue };
+                    for (part, pv) in mt.iter_mut() {
+                        match (part.as_str(), pv) {
+                            ("axes", pv) => out.push((format!("matrix.{i}.axes"), pv)),
+                            (p @ ("zip" | "exclude" | "include"), toml::Value::Array(rows)) => {
+                                for (j, row) in rows.iter_mut().enumerate() {
+                                    out.push((format!("matrix.{i}.{p}.{j}"), row));
+                                }
+                            }
+                            _ => {}
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Rewrites quoted dotted keys (`"balance.ranks" = ..`) as nested tables (`balance.ranks`), so
+/// that both spellings mean one thing and `--set matrix.0.axes.balance.ranks=..` replaces either.
+fn normalize(file: &str, doc: &mut toml::Value) -> Result<(), ConfigError> {
+    for (at, table) in key_tables(doc) {
+        let toml::Value::Table(t) = table else {
+            continue;
+        };
+        let mut flat = Vec::new();
+        flatten_into("", std::mem::take(t), &mut flat);
+        let mut nested = toml::Table::new();
+        for (key, value) in flat {
+            let dotted = format!("{at}.{key}");
+            let parts: Vec<&str> = key.split('.').collect();
+            if parts.iter().any(|p| p.is_empty()) {
+                return Err(err(file, dotted, "empty segment in a dotted key"));
+            }
+            let mut cur = &mut nested;
+            for p in &parts[..parts.len() - 1] {
+                let slot = cur
+                    .entry(p.to_string())
+                    .or_insert_with(|| toml::Value::Table(Default::default()));
+                cur = match slot {
+                    toml::Value::Table(t) => t,
+                    _ => return Err(err(file, dotted, "given twice (as a value and as a table)")),
+                };
+            }
+            let last = parts[parts.len() - 1];
+            if cur.contains_key(last) {
+                return Err(err(file, dotted, "given twice"));
+            }
+            cur.insert(last.to_string(), value);
+        }
+        *t = nested;
+    }
+    Ok(())
+}
+
+/// Flattens nested tables into `(dotted key, leaf)` pairs; a leaf is any value but a table.
+fn flatten_into(prefix: &str, t: toml::Table, out: &mut Vec<(String, toml::Value)>) {
+    for (k, v) in t {
+        let key = if prefix.is_empty() {
+            k
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(sub) => flatten_into(&key, sub, out),
+            leaf => out.push((key, leaf)),
+        }
+    }
+}
+
+fn flatten(t: toml::Table) -> Vec<(String, toml::Value)> {
+    let mut out = Vec::new();
+    flatten_into("", t, &mut out);
+    out
+}
+
+fn resolve(path: &Path, file: &str, raw: RawExperiment) -> Result<Experiment, ConfigError> {
+    let name = raw.name.trim().to_string();
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        || name.starts_with('.')
+    {
+        return Err(err(
+            file,
+            "name",
+            format!("{name:?}: use letters, digits, '-', '_' or '.' (it names the results folder)"),
+        ));
+    }
+    let base = path.parent().unwrap_or(Path::new("."));
+    if raw.scenes.is_empty() {
+        return Err(err(
+            file,
+            "scenes",
+            "no scenes: give [scenes] with case = \"path/to/scene.toml\"",
+        ));
+    }
+    let mut scenes = BTreeMap::new();
+    for (case, p) in &raw.scenes {
+        let full = base.join(p);
+        if !full.is_file() {
+            return Err(err(
+                file,
+                format!("scenes.{case}"),
+                format!("no scene file at {}", full.display()),
+            ));
+        }
+        scenes.insert(case.clone(), full);
+    }
+    let seed_mode = match raw.seed_mode.as_deref().unwrap_or("vary") {
+        "vary" => SeedMode::Vary,
+        "fixed" => SeedMode::Fixed,
+        other => {
+            return Err(err(
+                file,
+                "seed_mode",
+                format!("unknown seed_mode \"{other}\"; allowed: vary, fixed"),
+            ))
+        }
+    };
+    let repeats = raw.repeats.unwrap_or(1);
+    if repeats == 0 {
+        return Err(err(file, "repeats", "must be at least 1"));
+    }
+    let mut set = Assignment::new();
+    for (k, v) in flatten(raw.set) {
+        if k == CASE {
+            return Err(err(
+                file,
+                "set.case",
+                "`case` picks a scene of [scenes]: make it an axis",
+            ));
+        }
+        set.insert(k, v);
+    }
+    if raw.matrix.is_empty() {
+        return Err(err(file, "matrix", "no [[matrix]]: nothing to run"));
+    }
+    let mut matrices = Vec::new();
+    for (i, m) in raw.matrix.into_iter().enumerate() {
+        matrices.push(resolve_matrix(file, i, m, repeats, &scenes)?);
+    }
+    let output = match raw.output {
+        Some(o) => PathBuf::from(o),
+        None => PathBuf::from("results").join(&name),
+    };
+    Ok(Experiment {
+        file: path.to_path_buf(),
+        name,
+        description: raw.description.unwrap_or_default(),
+        output,
+        scenes,
+        set,
+        seed_mode,
+        matrices,
+    })
+}
+
+fn resolve_matrix(
+    file: &str,
+    i: usize,
+    m: RawMatrix,
+    repeats: u32,
+    scenes: &BTreeMap<String, PathBuf>,
+) -> Result<Matrix, ConfigError> {
+    let at = format!("matrix.{i}");
+    let check_case = |key: &str, v: &toml::Value| -> Result<(), ConfigError> {
+        match v.as_str() {
+            Some(s) if scenes.contains_key(s) => Ok(()),
+            _ => {
+                let names: Vec<&str> = scenes.keys().map(|s| s.as_str()).collect();
+                Err(err(
+                    file,
+                    key,
+                    format!(
+                        "{v}: not a scene of [scenes]; allowed: {}",
+                        names.join(", ")
+                    ),
+                ))
+            }
+        }
+    };
+    let mut axes: Vec<Axis> = Vec::new();
+    let mut seen: HashSet<String> = HashSet::new();
+    for (k, v) in flatten(m.axes) {
+        let key = format!("{at}.axes.{k}");
+        let values = match v {
+            toml::Value::Array(a) if !a.is_empty() => a,
+            _ => return Err(err(file, key, "an axis needs a non-empty array of values")),
+        };
+        if k == CASE {
+            for v in &values {
+                check_case(&key, v)?;
+            }
+        }
+        seen.insert(k.clone());
+        axes.push(Axis {
+            keys: vec![k],
+            rows: values.into_iter().map(|v| vec![v]).collect(),
+        });
+    }
+    for (j, z) in m.zip.into_iter().enumerate() {
+        let zat = format!("{at}.zip.{j}");
+        let cols = flatten(z);
+        if cols.is_empty() {
+            return Err(err(file, zat, "an empty zip group"));
+        }
+        let mut len = None;
+        let mut keys = Vec::new();
+        let mut columns = Vec::new();
+        for (k, v) in cols {
+            let key = format!("{zat}.{k}");
+            let values = match v {
+                toml::Value::Array(a) if !a.is_empty() => a,
+                _ => {
+                    return Err(err(
+                        file,
+                        key,
+                        "a zipped axis needs a non-empty array of values",
+                    ))
+                }
+            };
+            match len {
+                None => len = Some(values.len()),
+                Some(n) if n != values.len() => {
+                    return Err(err(
+                        file,
+                        key,
+                        format!(
+                            "has {} values; the other keys of this zip group have {n}",
+                            values.len()
+                        ),
+                    ))
+                }
+                _ => {}
+            }
+            if k == CASE {
+                for v in &values {
+                    check_case(&key, v)?;
+                }
+            }
+            if !seen.insert(k.clone()) {
+                return Err(err(file, key, "this key is already an axis of the matrix"));
+            }
+            keys.push(k);
+            columns.push(values);
+        }
+        let n = len.unwrap_or(0);
+        let rows = (0..n)
+            .map(|r| columns.iter().map(|c| c[r].clone()).collect())
+            .collect();
+        axes.push(Axis { keys, rows });
+    }
+    if axes.is_empty() && m.include.is_empty() {
+        return Err(err(
+            file,
+            at,
+            "an empty matrix: give axes, zip or include rows",
+        ));
+    }
+    if !axes.is_empty() && !seen.contains(CASE) {
+        // No `case` axis: every scene, as an axis of its own (so exclude rows can name it).
+        let rows = scenes
+            .keys()
+            .map(|c| vec![toml::Value::String(c.clone())])
+            .collect();
+        axes.insert(
+            0,
+            Axis {
+                keys: vec![CASE.to_string()],
+                rows,
+            },
+        );
+        seen.insert(CASE.to_string());
+    }
+    let mut exclude = Vec::new();
+    for (j, row) in m.exclude.into_iter().enumerate() {
+        let mut a = Assignment::new();
+        for (k, v) in flatten(row) {
+            if !seen.contains(&k) {
+                return Err(err(
+                    file,
+                    format!("{at}.exclude.{j}.{k}"),
+                    "not an axis of this matrix (an exclude row matches axis values)",
+                ));
+            }
+            a.insert(k, v);
+        }
+        if a.is_empty() {
+            return Err(err(
+                file,
+                format!("{at}.exclude.{j}"),
+                "an empty exclude row would drop every run",
+            ));
+        }
+        exclude.push(a);
+    }
+    let mut include = Vec::new();
+    for (j, row) in m.include.into_iter().enumerate() {
+        let mut a = Assignment::new();
+        for (k, v) in flatten(row) {
+            if k == CASE {
+                check_case(&format!("{at}.include.{j}.case"), &v)?;
+            }
+            a.insert(k, v);
+        }
+        include.push(a);
+    }
+    let repeats = m.repeats.unwrap_or(repeats);
+    if repeats == 0 {
+        return Err(err(file, format!("{at}.repeats"), "must be at least 1"));
+    }
+    Ok(Matrix {
+        index: i,
+        name: m.name.unwrap_or_else(|| i.to_string()),
+        axes,
+        exclude,
+        include,
+        repeats,
+    })
+}
+
+/// TOML values equal as experiment values: integers and floats compare by number.
+pub fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
+    use toml::Value::{Float, Integer};
+    match (a, b) {
+        (Integer(x), Float(y)) | (Float(y), Integer(x)) => (*x as f64) == *y,
+        (toml::Value::Array(x), toml::Value::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(a, b)| same_value(a, b))
+        }
+        _ => a == b,
+    }
+}
+
+impl Matrix {
+    /// The points of this matrix: the product of its axes less the excluded ones, then the
+    /// include rows; `case` still inside each assignment (absent: every scene).
+    pub fn points(&self) -> Vec<Assignment> {
+        let mut points = Vec::new();
+        if !self.axes.is_empty() {
+            let mut acc: Vec<Assignment> = vec![Assignment::new()];
+            for axis in &self.axes {
+                let mut next = Vec::with_capacity(acc.len() * axis.rows.len());
+                for a in &acc {
+                    for row in &axis.rows {
+                        let mut b = a.clone();
+                        for (k, v) in axis.keys.iter().zip(row) {
+                            b.insert(k.clone(), v.clone());
+                        }
+                        next.push(b);
+                    }
+                }
+                acc = next;
+            }
+            acc.retain(|p| {
+                !self.exclude.iter().any(|ex| {
+                    ex.iter()
+                        .all(|(k, v)| p.get(k).is_some_and(|pv| same_value(pv, v)))
+                })
+            });
+            points.extend(acc);
+        }
+        points.extend(self.include.iter().cloned());
+        points
+    }
+}
+
+impl Experiment {
+    /// Every run of every matrix, before any scene is read.
+    pub fn expand(&self) -> Vec<PlannedRun> {
+        let mut out = Vec::new();
+        for m in &self.matrices {
+            for mut p in m.points() {
+                let cases: Vec<String> = match p.remove(CASE) {
+                    Some(toml::Value::String(c)) => vec![c],
+                    _ => self.scenes.keys().cloned().collect(),
+                };
+                for case in cases {
+                    for repeat in 0..m.repeats {
+                        out.push(PlannedRun {
+                            matrix: m.name.clone(),
+                            case: case.clone(),
+                            params: p.clone(),
+                            repeat,
+                        });
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Loads and validates the scene of every planned run (all of them, before any run
+    /// starts), computes the ids and drops duplicates.
+    pub fn plan(&self) -> Result<Plan, ConfigError> {
+        let exp_file = self.file.display().to_string();
+        let mut texts: HashMap<String, String> = HashMap::new();
+        let mut runs = Vec::new();
+        let mut ids = HashSet::new();
+        let mut duplicates = 0;
+        let mut param_keys: Vec<String> = self.set.keys().cloned().collect();
+        for planned in self.expand() {
+            for k in planned.params.keys() {
+                if !param_keys.contains(k) {
+                    param_keys.push(k.clone());
+                }
+            }
+            let spec = self.resolve_run(&exp_file, &mut texts, planned)?;
+            if ids.insert(spec.id.clone()) {
+                runs.push(spec);
+            } else {
+                duplicates += 1;
+            }
+        }
+        Ok(Plan {
+            runs,
+            duplicates,
+            param_keys,
+        })
+    }
+
+    fn resolve_run(
+        &self,
+        exp_file: &str,
+        texts: &mut HashMap<String, String>,
+        planned: PlannedRun,
+    ) -> Result<RunSpec, ConfigError> {
+        let scene_file = self.scenes[&planned.case].clone();
+        let scene_name = scene_file.display().to_string();
+        if !texts.contains_key(&scene_name) {
+            let text = std::fs::read_to_string(&scene_file)
+                .map_err(|e| err(&scene_name, "", format!("cannot read: {e}")))?;
+            texts.insert(scene_name.clone(), text);
+        }
+        let text = &texts[&scene_name];
+        let mut merged = self.set.clone();
+        for (k, v) in &planned.params {
+            merged.insert(k.clone(), v.clone());
+        }
+        let mut sets: Vec<String> = merged.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let label = {
+            let mut l = format!("case={}", planned.case);
+            for (k, v) in &planned.params {
+                l.push_str(&format!(" {k}={}", short_value(v)));
+            }
+            l
+        };
+        let wrap = |e: ConfigError| ConfigError {
+            file: format!(
+                "{exp_file}: matrix {} run [{label}]: {}",
+                planned.matrix, e.file
+            ),
+            key: e.key,
+            message: e.message,
+        };
+        let scene0 = config::scene::parse_scene(&scene_name, text, &sets).map_err(wrap)?;
+        let config_id = run_id(&scene0.doc, 0);
+        let scene = if planned.repeat == 0 || self.seed_mode == SeedMode::Fixed {
+            scene0
+        } else {
+            sets.push(format!(
+                "seed={}",
+                scene0.seed.wrapping_add(planned.repeat as u64)
+            ));
+            config::scene::parse_scene(&scene_name, text, &sets).map_err(wrap)?
+        };
+        Ok(RunSpec {
+            id: run_id(&scene.doc, planned.repeat),
+            config_id,
+            matrix: planned.matrix,
+            case: planned.case,
+            scene_file,
+            params: planned.params,
+            repeat: planned.repeat,
+            seed: scene.seed,
+            sets,
+            scene,
+        })
+    }
+}
+
+/// The value at a dotted path of a TOML document (numeric segments index arrays).
+pub fn lookup<'a>(doc: &'a toml::Value, key: &str) -> Option<&'a toml::Value> {
+    let mut cur = doc;
+    for part in key.split('.') {
+        cur = match cur {
+            toml::Value::Table(t) => t.get(part)?,
+            toml::Value::Array(a) => a.get(part.parse::<usize>().ok()?)?,
+            _ => return None,
+        };
+    }
+    Some(cur)
+}

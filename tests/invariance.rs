@@ -1,0 +1,326 @@
+//! Decomposition never changes physics (DESIGN.md invariant 1): R virtual ranks, any
+//! partitioner, weight and scheme give particle states bit-identical to one rank at every
+//! step, including the steps right after a rebalance and its migration; contact history
+//! crosses ranks with its particle; the dynamic scheme rebalances only when its criterion
+//! holds.
+
+use dembal::balance::{dynamic_criterion, Balancer, Due, Scheme, WeightModel, Weights};
+use dembal::config::scene::parse_scene;
+use dembal::dem::neighbour::CellGrid;
+use dembal::domain::{Decomposition, Domain, InProcess};
+use dembal::sim::Simulation;
+
+/// A bed in the making: two streams of particles thrown at each other and at the floor of a
+/// small box, with rolling resistance. Soft material so a large dt is stable; gravity of
+/// 100 m/s^2 and low restitution so the bed forms within the test's 2000 steps (coordination
+/// number about 2.3 at step 1200 and 3 at step 2000), while particles cross subdomain
+/// boundaries all along.
+fn bed(extra: &str) -> String {
+    format!(
+        r#"
+name = "bed"
+dt = 1e-5
+end_time = 0.02
+seed = 11
+gravity = [0.0, 0.0, -100.0]
+[domain]
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.02, 0.03]
+[materials.m]
+density = 1000.0
+youngs_modulus = 1.0e6
+poisson = 0.3
+restitution = 0.2
+friction = 0.4
+rolling_friction = 0.1
+[[walls]]
+type = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.02, 0.03]
+material = "m"
+[[insertion]]
+region = {{ min = [0.0005, 0.0005, 0.0005], max = [0.0195, 0.01, 0.02] }}
+count = 350
+diameter = 0.0018
+material = "m"
+velocity = [0.3, 0.4, -0.5]
+[[insertion]]
+region = {{ min = [0.0005, 0.0105, 0.0005], max = [0.0195, 0.0195, 0.02] }}
+count = 350
+diameter = 0.0018
+material = "m"
+velocity = [-0.3, -0.4, -0.5]
+first = 0.001
+{extra}
+"#
+    )
+}
+
+const STEPS: u64 = 2000;
+
+/// The digest after every step (plus the balancing steps and migrations seen).
+fn digests(sets: &[String]) -> (Vec<String>, usize, u64) {
+    let sc = parse_scene("<bed>", &bed(""), sets).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
+    let mut out = Vec::with_capacity(STEPS as usize);
+    let mut migrated = 0;
+    for _ in 0..STEPS {
+        let o = sim.step().unwrap_or_else(|e| panic!("{sets:?}: {e}"));
+        migrated += o.migrated;
+        out.push(sim.digest());
+    }
+    (out, sim.lb_events.len(), migrated)
+}
+
+fn reference() -> &'static Vec<String> {
+    static REF: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+    REF.get_or_init(|| digests(&[]).0)
+}
+
+fn assert_same(sets: &[String]) -> (usize, u64) {
+    let r = reference();
+    let (d, events, migrated) = digests(sets);
+    for (k, (a, b)) in r.iter().zip(&d).enumerate() {
+        assert_eq!(
+            a,
+            b,
+            "{sets:?}: state differs from one rank at step {}",
+            k + 1
+        );
+    }
+    (events, migrated)
+}
+
+fn sets(ranks: usize, partitioner: &str, weight: &str, scheme: &str) -> Vec<String> {
+    let mut v = vec![
+        format!("balance.ranks={ranks}"),
+        format!("balance.partitioner=\"{partitioner}\""),
+        format!("balance.weight=\"{weight}\""),
+        format!("balance.scheme=\"{scheme}\""),
+        // Short intervals: a rebalance (or a check) every 25 steps.
+        "balance.every=2.5e-4".into(),
+        "balance.at=3e-3".into(),
+        // Low enough that the dynamic check fires on this strongly changing bed.
+        "balance.threshold=0.3".into(),
+    ];
+    if weight == "quadratic" {
+        v.push("balance.alpha=3".into());
+    }
+    v
+}
+
+/// Every partitioner x every scheme, with the rank count (2, 3, 7, 16) and the weight model
+/// rotated, each compared with one rank at every one of 2000 steps.
+#[test]
+fn any_decomposition_gives_the_one_rank_states() {
+    let partitioners = [
+        "sfc-morton",
+        "sfc-hilbert",
+        "rcb",
+        "metis-kway",
+        "metis-recursive",
+    ];
+    let schemes = ["none", "once", "frequent", "dynamic"];
+    let ranks = [2, 3, 7, 16];
+    let weights = ["linear", "quadratic"];
+    let mut n = 0;
+    for (i, p) in partitioners.iter().enumerate() {
+        for (j, s) in schemes.iter().enumerate() {
+            let r = ranks[(i + j) % ranks.len()];
+            let w = weights[(i + 2 * j) % 2];
+            let (events, migrated) = assert_same(&sets(r, p, w, s));
+            match *s {
+                "none" => assert_eq!(events, 0),
+                "once" => assert_eq!(events, 1, "{p} {s}"),
+                "frequent" => assert_eq!(events, (STEPS / 25) as usize, "{p} {s}"),
+                _ => assert!(events >= 1, "{p} {s}: the dynamic check never fired"),
+            }
+            assert!(migrated > 0, "{p} {s} R={r}: no particle ever changed rank");
+            n += 1;
+        }
+    }
+    assert_eq!(n, 20);
+}
+
+/// One rank with balancing switched on is still one rank (the balancing rebuilds change when
+/// lists are rebuilt, never the forces).
+#[test]
+fn one_rank_with_frequent_balancing_matches() {
+    assert_same(&sets(1, "sfc-hilbert", "linear", "frequent"));
+}
+
+/// Two particles in sliding contact across a cell boundary; mid-contact, a hand-made
+/// rebalance moves one of them to the other's rank, later another moves the other one away.
+/// The tangential history must continue exactly as on one rank.
+#[test]
+fn contact_history_survives_migration_mid_contact() {
+    let text = r#"
+name = "pair"
+dt = 1e-5
+end_time = 1e-3
+gravity = [0.0, 0.0, 0.0]
+[domain]
+min = [-0.01, -0.01, -0.01]
+max = [0.01, 0.01, 0.01]
+[materials.m]
+density = 1000.0
+youngs_modulus = 1.0e6
+poisson = 0.3
+restitution = 0.7
+friction = 0.5
+rolling_friction = 0.05
+[[particles]]
+position = [-0.00102, 0.0001, 0.0]
+velocity = [0.1, 0.3, 0.0]
+radius = 0.001
+material = "m"
+[[particles]]
+position = [0.00102, -0.0001, 0.0]
+velocity = [-0.05, 0.0, 0.0]
+radius = 0.001
+material = "m"
+"#;
+    let sc = parse_scene("<pair>", text, &[]).expect("scene");
+    let grid = CellGrid::new(sc.phys.bounds.0, sc.phys.bounds.1, sc.balance.cell_size);
+    assert!(grid.dims[0] % 2 == 0, "a cell boundary at x = 0");
+    let half = |left: u32, right: u32| -> Vec<u32> {
+        let mut o = vec![0u32; grid.n_cells()];
+        for z in 0..grid.dims[2] {
+            for y in 0..grid.dims[1] {
+                for x in 0..grid.dims[0] {
+                    o[grid.index([x, y, z])] = if x < grid.dims[0] / 2 { left } else { right };
+                }
+            }
+        }
+        o
+    };
+    let make = |ranks: usize, owner: Vec<u32>| {
+        let d = Decomposition::new(grid.clone(), ranks, owner);
+        let mut dom = Domain::new(sc.phys.clone(), d, InProcess::new(ranks), 1);
+        dom.insert(&sc.particles);
+        dom.prime();
+        dom
+    };
+    let mut one = make(1, vec![0; grid.n_cells()]);
+    let mut two = make(2, half(0, 1));
+    assert_eq!(
+        (two.rank_of(0), two.rank_of(1)),
+        (Some(0), Some(1)),
+        "the pair starts split"
+    );
+    let mut touched = 0;
+    let mut moves = 0;
+    let mut active_at_move = Vec::new();
+    for step in 1..=100u64 {
+        one.begin_step();
+        two.begin_step();
+        let ha = one.history_of(0).expect("particle 0");
+        let in_contact = !ha.contacts.is_empty();
+        // Mid-contact: at its 5th step particle 1 joins particle 0 on rank 0; at its 15th,
+        // particle 0 leaves for rank 1 and particle 1 stays on rank 0.
+        if in_contact && (touched == 5 || touched == 15) {
+            let owner = if touched == 5 {
+                vec![0; grid.n_cells()]
+            } else {
+                half(1, 0)
+            };
+            two.repartition(owner);
+            active_at_move.push(ha.contacts[0].1.tangential.norm());
+            moves += 1;
+        }
+        one.end_step().expect("one rank");
+        let info = two.end_step().expect("two ranks");
+        if moves > 0 && active_at_move.len() == moves && info.migrated > 0 {
+            assert_eq!(info.migrated, 1, "step {step}: one particle changes rank");
+        }
+        assert_eq!(
+            one.gather_states(),
+            two.gather_states(),
+            "step {step}: states differ"
+        );
+        for id in [0, 1] {
+            assert_eq!(
+                one.history_of(id),
+                two.history_of(id),
+                "step {step}: history of particle {id} differs"
+            );
+        }
+        if !one.history_of(0).expect("0").contacts.is_empty() {
+            touched += 1;
+        }
+    }
+    assert_eq!(moves, 2, "both migrations happened mid-contact");
+    assert!(
+        active_at_move.iter().all(|&t| t > 0.0),
+        "tangential history was non-zero at each move: {active_at_move:?}"
+    );
+    assert_eq!(
+        (two.rank_of(0), two.rank_of(1)),
+        (Some(1), Some(0)),
+        "the pair ends split the other way round"
+    );
+    assert!(touched > 20, "a long contact ({touched} steps)");
+}
+
+/// The dynamic criterion on hand-built loads: L_max - L_min > eps L_avg, strictly.
+#[test]
+fn dynamic_criterion_on_hand_built_loads() {
+    assert!(!dynamic_criterion(&[1.0, 1.0, 1.0, 1.0], 0.0));
+    assert!(dynamic_criterion(&[1.0, 1.0, 1.0, 1.1], 0.0));
+    // spread 0.8 of the mean 1.0: not above the threshold 0.8, but above 0.79.
+    assert!(!dynamic_criterion(&[1.4, 1.0, 0.6], 0.8));
+    assert!(dynamic_criterion(&[1.4, 1.0, 0.6], 0.79));
+    assert!(dynamic_criterion(&[2.0, 1.0, 1.0, 0.0], 0.8));
+    assert!(!dynamic_criterion(&[], 0.8));
+
+    // The balancer checks only every `every` and rebalances only when the criterion holds.
+    let w = Weights {
+        model: WeightModel::Linear,
+        alpha: 1.0,
+        beta: 0.0,
+    };
+    let b = Balancer::new(
+        Scheme::Dynamic {
+            every: 1e-4,
+            threshold: 0.5,
+        },
+        w,
+        "rcb",
+        2,
+        [4, 4, 4],
+        [0.0; 3],
+        1.0,
+        1e-5,
+    )
+    .expect("balancer");
+    let checks: Vec<u64> = (1..=40).filter(|&s| b.due(s).is_some()).collect();
+    assert_eq!(checks, vec![10, 20, 30, 40]);
+    assert_eq!(b.due(10), Some(Due::Check));
+    assert_eq!(b.decide(Due::Check, &[1.0, 1.2]), None);
+    assert_eq!(b.decide(Due::Check, &[1.0, 2.0]), Some("dynamic"));
+}
+
+/// Through the whole driver: a threshold no load reaches never rebalances, a zero threshold
+/// rebalances at every check where the loads differ at all.
+#[test]
+fn dynamic_scheme_rebalances_only_when_the_criterion_holds() {
+    let run = |threshold: &str| {
+        let mut s = sets(4, "sfc-morton", "linear", "dynamic");
+        s.push(format!("balance.threshold={threshold}"));
+        let sc = parse_scene("<bed>", &bed(""), &s).expect("scene");
+        let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
+        for _ in 0..300 {
+            sim.step().expect("step");
+        }
+        sim.lb_events.clone()
+    };
+    assert!(run("1e9").is_empty());
+    let ev = run("0");
+    assert!(!ev.is_empty());
+    for e in &ev {
+        assert_eq!(e.reason, "dynamic");
+        assert!(e.step.is_multiple_of(25), "only at check steps");
+        assert!(e.spread_before > 0.0);
+        assert!(e.imbalance_after <= e.imbalance_before + 1e-12, "{e:?}");
+    }
+}
