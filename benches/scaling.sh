@@ -6,7 +6,7 @@
 #   benches/scaling.sh [sizes...]     (default: 22 47 100, i.e. 1.06e4, 1.04e5, 1e6 particles)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bin=target/release/dembal
+bin=${DEMBAL_BIN:-target/release/dembal}
 [ -x "$bin" ] || cargo build --release
 sizes=("$@")
 [ ${#sizes[@]} -gt 0 ] || sizes=(22 47 100)

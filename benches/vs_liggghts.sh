@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.."
 repeats=${1:-3}
 steps=${2:-100000}
 end_time=$(python3 -c "print($steps * 1e-6)")
-bin=target/release/dembal
+bin=${DEMBAL_BIN:-target/release/dembal}
 [ -x "$bin" ] || cargo build --release
 command -v liggghts >/dev/null || { echo "liggghts not installed (apt-get install liggghts)"; exit 1; }
 work=$(mktemp -d)

@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "dembal", version, about = "Load-balancing laboratory for parallel DEM simulations")]
+#[command(
+    name = "dembal",
+    version,
+    about = "Load-balancing laboratory for parallel DEM simulations"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -78,10 +82,20 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
-        Cmd::Sim { scene, set, json, quiet, vtu } => {
+        Cmd::Sim {
+            scene,
+            set,
+            json,
+            quiet,
+            vtu,
+        } => {
             let sc = dembal::config::load_scene(&scene, &set)?;
-            let opts = dembal::sim::SimOptions { quiet, vtu: vtu.then_some(true) };
-            let out = dembal::sim::run(&sc, &opts).with_context(|| format!("running {}", scene.display()))?;
+            let opts = dembal::sim::SimOptions {
+                quiet,
+                vtu: vtu.then_some(true),
+            };
+            let out = dembal::sim::run(&sc, &opts)
+                .with_context(|| format!("running {}", scene.display()))?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&out.summary)?);
             } else {
@@ -100,7 +114,15 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Run { experiment, set, dry_run, jobs, fail_fast, output, quiet } => {
+        Cmd::Run {
+            experiment,
+            set,
+            dry_run,
+            jobs,
+            fail_fast,
+            output,
+            quiet,
+        } => {
             let mut exp = dembal::runner::load(&experiment, &set)?;
             if let Some(o) = output {
                 exp.output = o;
@@ -110,7 +132,11 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", dembal::runner::listing(&exp, &plan));
                 return Ok(());
             }
-            let opts = dembal::runner::ExecOptions { jobs: jobs.max(1), fail_fast, quiet };
+            let opts = dembal::runner::ExecOptions {
+                jobs: jobs.max(1),
+                fail_fast,
+                quiet,
+            };
             let out = dembal::runner::execute(&exp, &plan, &opts)?;
             println!(
                 "{}: {} runs: {} finished before, {} passed, {} failed{} in {:.1} s; tables: {} runs, {} steps, {} lb_events rows in {}",
@@ -129,12 +155,22 @@ fn run(cli: Cli) -> Result<()> {
             for f in &out.failed {
                 println!("  FAILED {} [{}]: {}", f.id, f.label, f.error);
             }
-            anyhow::ensure!(out.all_passed(), "{} of {} runs failed (recorded in {}/failed/, retried next time)", out.failed.len() + out.not_run, out.planned, exp.output.display());
+            anyhow::ensure!(
+                out.all_passed(),
+                "{} of {} runs failed (recorded in {}/failed/, retried next time)",
+                out.failed.len() + out.not_run,
+                out.planned,
+                exp.output.display()
+            );
             Ok(())
         }
         Cmd::Report { dir } => {
             // An experiment file stands for its results folder.
-            let dir = if dir.is_file() { dembal::runner::load(&dir, &[])?.output } else { dir };
+            let dir = if dir.is_file() {
+                dembal::runner::load(&dir, &[])?.output
+            } else {
+                dir
+            };
             print!("{}", dembal::results::report::report(&dir)?);
             Ok(())
         }
@@ -146,7 +182,11 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", dembal::validate::table(&rows));
             }
             let failed = rows.iter().filter(|r| !r.pass).count();
-            anyhow::ensure!(failed == 0, "{failed} of {} verification cases failed", rows.len());
+            anyhow::ensure!(
+                failed == 0,
+                "{failed} of {} verification cases failed",
+                rows.len()
+            );
             Ok(())
         }
     }

@@ -182,7 +182,7 @@ material = "m"
 "#;
     let sc = parse_scene("<pair>", text, &[]).expect("scene");
     let grid = CellGrid::new(sc.phys.bounds.0, sc.phys.bounds.1, sc.balance.cell_size);
-    assert!(grid.dims[0] % 2 == 0, "a cell boundary at x = 0");
+    assert!(grid.dims[0].is_multiple_of(2), "a cell boundary at x = 0");
     let half = |left: u32, right: u32| -> Vec<u32> {
         let mut o = vec![0u32; grid.n_cells()];
         for z in 0..grid.dims[2] {

@@ -1,9 +1,9 @@
 //! The one integration test binary: every test module links once.
 
-mod parquet_python;
-mod runner;
-mod physics;
-mod scene_errors;
 mod balance_input;
 mod invariance;
 mod output;
+mod parquet_python;
+mod physics;
+mod runner;
+mod scene_errors;

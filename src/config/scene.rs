@@ -4,11 +4,11 @@
 use super::{from_value, overrides, ConfigError};
 use crate::balance::{Scheme, WeightModel, Weights};
 use crate::dem::insertion::InsertionPlan;
-use crate::dem::material::{Material, PairTable, RollingLaw};
+use crate::dem::material::{Material, PairTable, RollingLaw, TangentialModel};
 use crate::dem::neighbour::CellGrid;
 use crate::dem::particles::{ParticleState, V3};
 use crate::dem::stability::{hertz_duration, rayleigh_time, StepLimits};
-use crate::dem::walls::{box_planes, Motion, Shape, Wall};
+use crate::dem::walls::{box_planes, capped_cylinder, vblender, Motion, Rectangle, Shape, Wall};
 use crate::dem::Physics;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -82,6 +82,10 @@ pub struct RawContact {
     pub rolling: Option<String>,
     /// EPSD viscous damping ratio (default 0.3).
     pub rolling_damping: Option<f64>,
+    /// Tangential law of every contact: "history" (Mindlin spring with Coulomb limit, the
+    /// default) or "none" (frictionless normal-only contacts: friction treated as 0, no
+    /// tangential history, the tangential code compiled out of the force loop).
+    pub tangential: Option<String>,
     #[serde(default)]
     pub pairs: Vec<RawPair>,
 }
@@ -101,6 +105,54 @@ pub enum RawWall {
         name: Option<String>,
         point: [f64; 3],
         normal: [f64; 3],
+        material: String,
+        #[serde(default)]
+        rotate: Option<RawRotation>,
+        #[serde(default)]
+        active: Option<[f64; 2]>,
+    },
+    /// The inside of a cylinder from `ends[0]` to `ends[1]`; with `caps` (default true) also
+    /// the two end discs (walls `<name>.mantle`, `<name>.cap0`, `<name>.cap1`).
+    Cylinder {
+        #[serde(default)]
+        name: Option<String>,
+        ends: [[f64; 3]; 2],
+        radius: f64,
+        #[serde(default)]
+        caps: Option<bool>,
+        material: String,
+        #[serde(default)]
+        rotate: Option<RawRotation>,
+        #[serde(default)]
+        active: Option<[f64; 2]>,
+    },
+    /// A finite two-sided plate: centre, normal, in-plane unit `u` (v = normal x u) and
+    /// half-extents along u and v.
+    Rectangle {
+        #[serde(default)]
+        name: Option<String>,
+        centre: [f64; 3],
+        normal: [f64; 3],
+        u: [f64; 3],
+        half_extents: [f64; 2],
+        material: String,
+        #[serde(default)]
+        rotate: Option<RawRotation>,
+        #[serde(default)]
+        active: Option<[f64; 2]>,
+    },
+    /// The V-blender vessel: two capped cylindrical arms of inner `radius` and `length` (apex
+    /// to cap along each axis), each `half_angle` degrees from `bisector` (pointing up into the
+    /// V), in the plane of `bisector` and `spread` (towards arm A), mitred at the apex.
+    Vblender {
+        #[serde(default)]
+        name: Option<String>,
+        apex: [f64; 3],
+        bisector: [f64; 3],
+        spread: [f64; 3],
+        half_angle: f64,
+        radius: f64,
+        length: f64,
         material: String,
         #[serde(default)]
         rotate: Option<RawRotation>,
@@ -339,6 +391,9 @@ fn resolve_balance(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Balanc
 pub enum CaseKind {
     Packing,
     Generic,
+    Drum,
+    Silo,
+    Vblender,
 }
 
 #[derive(Clone, Debug)]
@@ -431,6 +486,14 @@ impl Check<'_> {
             Err(self.err(key, format!("= {v:?}: all three components must be finite")))
         }
     }
+    /// A finite non-zero vector, normalised.
+    fn unit(&self, key: &str, v: [f64; 3]) -> Result<V3, ConfigError> {
+        let x = self.finite3(key, v)?;
+        if x.norm() == 0.0 {
+            return Err(self.err(key, "must not be the zero vector"));
+        }
+        Ok(x.normalize())
+    }
     fn material(
         &self,
         key: &str,
@@ -454,10 +517,15 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     let case = match raw.case.as_deref().unwrap_or("generic") {
         "packing" => CaseKind::Packing,
         "generic" => CaseKind::Generic,
+        "drum" => CaseKind::Drum,
+        "silo" => CaseKind::Silo,
+        "vblender" => CaseKind::Vblender,
         other => {
             return Err(c.err(
                 "case",
-                format!("unknown case \"{other}\"; allowed: packing, generic"),
+                format!(
+                    "unknown case \"{other}\"; allowed: packing, generic, drum, silo, vblender"
+                ),
             ))
         }
     };
@@ -537,11 +605,24 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         let law = law_of(&format!("{key}.rolling"), &p.rolling)?;
         pair_laws.insert((a.min(b), a.max(b)), law);
     }
+    let tangential = match raw.contact.tangential.as_deref() {
+        None => TangentialModel::History,
+        Some(s) => TangentialModel::parse(s).ok_or_else(|| {
+            c.err(
+                "contact.tangential",
+                format!(
+                    "unknown tangential model \"{s}\"; allowed: {}",
+                    TangentialModel::NAMES.join(", ")
+                ),
+            )
+        })?,
+    };
     let table = PairTable::new(&materials, rolling_damping, |a, b| {
         *pair_laws
             .get(&(a.min(b) as u16, a.max(b) as u16))
             .unwrap_or(&default_law)
-    });
+    })
+    .with_tangential(tangential);
 
     // Walls.
     let mut walls = Vec::new();
@@ -556,56 +637,149 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
                 rotate,
                 active,
             } => {
-                let nrm = c.finite3(&format!("{key}.normal"), *normal)?;
-                if nrm.norm() == 0.0 {
-                    return Err(c.err(format!("{key}.normal"), "must not be the zero vector"));
-                }
-                let motion = match rotate {
-                    None => Motion::Fixed,
-                    Some(r) => {
-                        let omega = match (r.omega, r.rpm) {
-                            (Some(w), None) => w,
-                            (None, Some(rpm)) => rpm * 2.0 * std::f64::consts::PI / 60.0,
-                            _ => {
-                                return Err(c.err(
-                                    format!("{key}.rotate"),
-                                    "give exactly one of omega (rad/s) or rpm",
-                                ))
-                            }
-                        };
-                        let axis = c.finite3(&format!("{key}.rotate.axis"), r.axis)?;
-                        if axis.norm() == 0.0 {
-                            return Err(
-                                c.err(format!("{key}.rotate.axis"), "must not be the zero vector")
-                            );
-                        }
-                        Motion::Rotate {
-                            point: c.finite3(&format!("{key}.rotate.point"), r.point)?,
-                            axis: axis.normalize(),
-                            omega,
-                        }
-                    }
-                };
-                let active = match active {
-                    None => (f64::NEG_INFINITY, f64::INFINITY),
-                    Some([a, b]) if a < b => (*a, *b),
-                    Some(v) => {
-                        return Err(c.err(
-                            format!("{key}.active"),
-                            format!("= {v:?}: need [on, off] with on < off"),
-                        ))
-                    }
-                };
+                let nrm = c.unit(&format!("{key}.normal"), *normal)?;
                 walls.push(Wall {
                     name: name.clone().unwrap_or_else(|| format!("plane{n}")),
                     shape: Shape::Plane {
                         point: c.finite3(&format!("{key}.point"), *point)?,
-                        normal: nrm.normalize(),
+                        normal: nrm,
                     },
                     material: c.material(&format!("{key}.material"), material, &index)?,
-                    motion,
-                    active,
+                    motion: wall_motion(&c, &key, rotate)?,
+                    active: wall_active(&c, &key, active)?,
                 });
+            }
+            RawWall::Cylinder {
+                name,
+                ends,
+                radius,
+                caps,
+                material,
+                rotate,
+                active,
+            } => {
+                let a = c.finite3(&format!("{key}.ends[0]"), ends[0])?;
+                let b = c.finite3(&format!("{key}.ends[1]"), ends[1])?;
+                if (b - a).norm() == 0.0 {
+                    return Err(c.err(format!("{key}.ends"), "the two ends coincide"));
+                }
+                c.positive(&format!("{key}.radius"), *radius)?;
+                let (m, motion, active) = (
+                    c.material(&format!("{key}.material"), material, &index)?,
+                    wall_motion(&c, &key, rotate)?,
+                    wall_active(&c, &key, active)?,
+                );
+                let base = name.clone().unwrap_or_else(|| format!("cylinder{n}"));
+                for (s, shape) in capped_cylinder(a, b, *radius, caps.unwrap_or(true))
+                    .into_iter()
+                    .enumerate()
+                {
+                    walls.push(Wall {
+                        name: format!("{base}.{}", ["mantle", "cap0", "cap1"][s]),
+                        shape,
+                        material: m,
+                        motion: motion.clone(),
+                        active,
+                    });
+                }
+            }
+            RawWall::Rectangle {
+                name,
+                centre,
+                normal,
+                u,
+                half_extents,
+                material,
+                rotate,
+                active,
+            } => {
+                let nrm = c.unit(&format!("{key}.normal"), *normal)?;
+                let u = c.unit(&format!("{key}.u"), *u)?;
+                if u.dot(&nrm).abs() > 1e-9 {
+                    return Err(c.err(
+                        format!("{key}.u"),
+                        format!(
+                            "= {u:?}: must be perpendicular to the normal (u . normal = {:e})",
+                            u.dot(&nrm)
+                        ),
+                    ));
+                }
+                for (k, h) in half_extents.iter().enumerate() {
+                    c.positive(&format!("{key}.half_extents[{k}]"), *h)?;
+                }
+                walls.push(Wall {
+                    name: name.clone().unwrap_or_else(|| format!("rectangle{n}")),
+                    shape: Shape::Rectangle(Rectangle {
+                        centre: c.finite3(&format!("{key}.centre"), *centre)?,
+                        normal: nrm,
+                        u,
+                        v: nrm.cross(&u),
+                        half: *half_extents,
+                    }),
+                    material: c.material(&format!("{key}.material"), material, &index)?,
+                    motion: wall_motion(&c, &key, rotate)?,
+                    active: wall_active(&c, &key, active)?,
+                });
+            }
+            RawWall::Vblender {
+                name,
+                apex,
+                bisector,
+                spread,
+                half_angle,
+                radius,
+                length,
+                material,
+                rotate,
+                active,
+            } => {
+                let apex = c.finite3(&format!("{key}.apex"), *apex)?;
+                let bis = c.unit(&format!("{key}.bisector"), *bisector)?;
+                let spr = c.unit(&format!("{key}.spread"), *spread)?;
+                if bis.dot(&spr).abs() > 1e-9 {
+                    return Err(c.err(
+                        format!("{key}.spread"),
+                        "must be perpendicular to the bisector",
+                    ));
+                }
+                c.range(
+                    &format!("{key}.half_angle"),
+                    *half_angle,
+                    1.0,
+                    89.0,
+                    "half-angle of the V in degrees, must be in [1, 89]",
+                )?;
+                c.positive(&format!("{key}.radius"), *radius)?;
+                c.positive(&format!("{key}.length"), *length)?;
+                let th = half_angle.to_radians();
+                // Each cap must lie wholly on its own arm's side of the mirror plane.
+                if length * th.sin() <= radius * th.cos() {
+                    return Err(c.err(
+                        format!("{key}.length"),
+                        format!(
+                            "= {length}: too short for radius {radius} at {half_angle} degrees \
+                             (the caps would cross the mirror plane; need length > radius / tan(half_angle))"
+                        ),
+                    ));
+                }
+                let (m, motion, active) = (
+                    c.material(&format!("{key}.material"), material, &index)?,
+                    wall_motion(&c, &key, rotate)?,
+                    wall_active(&c, &key, active)?,
+                );
+                let base = name.clone().unwrap_or_else(|| format!("vblender{n}"));
+                for (s, shape) in vblender(apex, bis, spr, th, *radius, *length)
+                    .into_iter()
+                    .enumerate()
+                {
+                    walls.push(Wall {
+                        name: format!("{base}.{}", ["arm_a", "arm_b", "cap_a", "cap_b"][s]),
+                        shape,
+                        material: m,
+                        motion: motion.clone(),
+                        active,
+                    });
+                }
             }
             RawWall::Box {
                 name,
@@ -851,6 +1025,43 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         limits,
         doc,
     })
+}
+
+/// A wall's `rotate = { point, axis, omega | rpm }`.
+fn wall_motion(c: &Check, key: &str, rotate: &Option<RawRotation>) -> Result<Motion, ConfigError> {
+    let Some(r) = rotate else {
+        return Ok(Motion::Fixed);
+    };
+    let omega = match (r.omega, r.rpm) {
+        (Some(w), None) => w,
+        (None, Some(rpm)) => rpm * 2.0 * std::f64::consts::PI / 60.0,
+        _ => {
+            return Err(c.err(
+                format!("{key}.rotate"),
+                "give exactly one of omega (rad/s) or rpm",
+            ))
+        }
+    };
+    if !omega.is_finite() {
+        return Err(c.err(format!("{key}.rotate"), "the rotation speed must be finite"));
+    }
+    Ok(Motion::Rotate {
+        point: c.finite3(&format!("{key}.rotate.point"), r.point)?,
+        axis: c.unit(&format!("{key}.rotate.axis"), r.axis)?,
+        omega,
+    })
+}
+
+/// A wall's `active = [on, off]` window (default: always).
+fn wall_active(c: &Check, key: &str, active: &Option<[f64; 2]>) -> Result<(f64, f64), ConfigError> {
+    match active {
+        None => Ok((f64::NEG_INFINITY, f64::INFINITY)),
+        Some([a, b]) if a < b => Ok((*a, *b)),
+        Some(v) => Err(c.err(
+            format!("{key}.active"),
+            format!("= {v:?}: need [on, off] with on < off"),
+        )),
+    }
 }
 
 /// Explicit particles must not start overlapping: each pair is named in the error.

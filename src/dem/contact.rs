@@ -3,6 +3,11 @@
 //! particle-particle and particle-wall contacts; only the effective radius and mass and the
 //! relative velocity differ. Formulas: shared/reference/physics.md.
 //!
+//! The tangential law is a compile-time type too (`HistoryTangential`, the Mindlin spring with
+//! its Coulomb limit; `NoTangential`, frictionless normal-only contacts for scenes with
+//! `contact.tangential = "none"`), so a scene that needs no friction runs no tangential code
+//! and keeps no tangential history.
+//!
 //! Normal force choice: the total normal force may become slightly attractive just before
 //! separation (as in Lethe), which reproduces the configured restitution; the Coulomb and
 //! rolling limits use its magnitude.
@@ -131,6 +136,79 @@ impl Rolling for DynRolling {
     }
 }
 
+/// Tangential sub-model chosen at compile time, like `Rolling`.
+pub trait Tangential {
+    /// False when the model never makes a tangential force: the force loop then skips the
+    /// torque arm and the rotational part of the relative velocity.
+    const ACTIVE: bool;
+    /// The tangential force on i, from the normal stiffness factor `s_n`, the normal damping
+    /// `eta_n`, the tangential relative velocity `v_t` and the normal force magnitude; updates
+    /// the tangential overlap `h`.
+    #[allow(clippy::too_many_arguments)]
+    fn force(
+        p: &PairParams,
+        c: &ContactInput,
+        s_n: f64,
+        eta_n: f64,
+        v_t: &V3,
+        fn_mag: f64,
+        h: &mut V3,
+        dt: f64,
+    ) -> V3;
+}
+
+/// Mindlin spring with limited tangential overlap (physics.md): the default.
+pub struct HistoryTangential;
+/// No tangential force (friction treated as 0) and no tangential history.
+pub struct NoTangential;
+
+impl Tangential for HistoryTangential {
+    const ACTIVE: bool = true;
+    #[inline(always)]
+    fn force(
+        p: &PairParams,
+        c: &ContactInput,
+        s_n: f64,
+        eta_n: f64,
+        v_t: &V3,
+        fn_mag: f64,
+        h: &mut V3,
+        dt: f64,
+    ) -> V3 {
+        // S_t = 8 G* sqrt(R* d) = S_n (4 G*/Y*); eta_t = -2 sqrt(5/6) beta sqrt(S_t m*).
+        let k_t = s_n * p.st_over_sn;
+        let eta_t = eta_n * p.sqrt_st_over_sn;
+        rotate_into_plane(h, &c.n);
+        *h += v_t * dt;
+        let mut f_t = *h * (-k_t) - v_t * eta_t;
+        let ft_mag2 = f_t.norm_squared();
+        let limit = p.friction * fn_mag;
+        if ft_mag2 > limit * limit {
+            f_t *= limit / ft_mag2.sqrt();
+            // Rewrite the spring so that it alone would give the limited force.
+            *h = -(f_t + v_t * eta_t) / k_t;
+        }
+        f_t
+    }
+}
+
+impl Tangential for NoTangential {
+    const ACTIVE: bool = false;
+    #[inline(always)]
+    fn force(
+        _: &PairParams,
+        _: &ContactInput,
+        _: f64,
+        _: f64,
+        _: &V3,
+        _: f64,
+        _: &mut V3,
+        _: f64,
+    ) -> V3 {
+        V3::zeros()
+    }
+}
+
 /// Turns a history vector into the tangent plane of `n`, keeping its length (a rotation, as
 /// LAMMPS/LIGGGHTS do, rather than a projection that would shrink it).
 #[inline(always)]
@@ -148,7 +226,7 @@ fn rotate_into_plane(h: &mut V3, n: &V3) {
 
 /// Hertz-Mindlin with limited tangential overlap. `hist` is this contact's history.
 #[inline(always)]
-pub fn hertz_mindlin<R: Rolling>(
+pub fn hertz_mindlin<R: Rolling, T: Tangential>(
     p: &PairParams,
     c: &ContactInput,
     hist: &mut History,
@@ -158,29 +236,25 @@ pub fn hertz_mindlin<R: Rolling>(
     let s_n = 2.0 * p.y_eff * sqrt_rd;
     let k_n = (2.0 / 3.0) * s_n;
     let eta_n = p.damp * (s_n * c.m_eff).sqrt();
-    // S_t = 8 G* sqrt(R* d) = S_n (4 G*/Y*); eta_t = -2 sqrt(5/6) beta sqrt(S_t m*).
-    let k_t = s_n * p.st_over_sn;
-    let eta_t = eta_n * p.sqrt_st_over_sn;
 
     let vn_s = c.v_ij.dot(&c.n);
-    let v_t = c.v_ij - c.n * vn_s;
     // F_n = -(k_n delta_n) n - eta_n v_n, as one scalar along n.
     let fn_s = -(k_n * c.delta_n + eta_n * vn_s);
     let fn_mag = fn_s.abs();
 
-    rotate_into_plane(&mut hist.tangential, &c.n);
-    hist.tangential += v_t * dt;
-    let mut f_t = hist.tangential * (-k_t) - v_t * eta_t;
-    let ft_mag2 = f_t.norm_squared();
-    let limit = p.friction * fn_mag;
-    if ft_mag2 > limit * limit {
-        f_t *= limit / ft_mag2.sqrt();
-        // Rewrite the spring so that it alone would give the limited force.
-        hist.tangential = -(f_t + v_t * eta_t) / k_t;
-    }
+    let f_t = if T::ACTIVE {
+        let v_t = c.v_ij - c.n * vn_s;
+        T::force(p, c, s_n, eta_n, &v_t, fn_mag, &mut hist.tangential, dt)
+    } else {
+        V3::zeros()
+    };
     let m_roll = R::torque(p, c, k_n, fn_mag, &mut hist.rolling, dt);
     ContactOutput {
-        force: c.n * fn_s + f_t,
+        force: if T::ACTIVE {
+            c.n * fn_s + f_t
+        } else {
+            c.n * fn_s
+        },
         f_t,
         m_roll,
         delta_n: c.delta_n,

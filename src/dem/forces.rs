@@ -2,7 +2,7 @@
 //! sums its slots in partner-id order and adds its wall contacts in wall order. Summing in a
 //! fixed order is what makes R ranks bit-identical to one.
 
-use super::contact::{hertz_mindlin, ContactInput, Rolling};
+use super::contact::{hertz_mindlin, ContactInput, Rolling, Tangential};
 use super::material::PairTable;
 use super::neighbour::Contacts;
 use super::particles::{Particles, V3};
@@ -16,8 +16,9 @@ pub struct ForceStats {
     pub wall_contacts: u64,
 }
 
-/// Computes forces and torques on every owned particle of `p`.
-pub fn compute<R: Rolling>(
+/// Computes forces and torques on every owned particle of `p`, with rolling law `R` and
+/// tangential law `T` (both compile-time: a law a scene does not use is not in the loop).
+pub fn compute<R: Rolling, T: Tangential>(
     c: &mut Contacts,
     p: &mut Particles,
     table: &PairTable,
@@ -59,12 +60,18 @@ pub fn compute<R: Rolling>(
         let (ma, mb) = (p.mass[a], p.mass[b]);
         let (wa, wb) = (p.omega[a], p.omega[b]);
         let v_rot = (wa * ra + wb * rb).cross(&n);
+        // Without a tangential law only the normal velocity matters, and v_rot is normal to n.
+        let v_ij = if T::ACTIVE {
+            p.vel[a] - p.vel[b] + v_rot
+        } else {
+            p.vel[a] - p.vel[b]
+        };
         let input = ContactInput {
             n,
             delta_n: rsum - dist,
             r_eff: ra * rb / rsum,
             m_eff: ma * mb / (ma + mb),
-            v_ij: p.vel[a] - p.vel[b] + v_rot,
+            v_ij,
             v_rot,
             w_rel: wa - wb,
             r_i: ra,
@@ -73,11 +80,16 @@ pub fn compute<R: Rolling>(
             m_j: mb,
         };
         let params = table.get(p.material[a], p.material[b]);
-        let out = hertz_mindlin::<R>(params, &input, &mut c.hist[s], dt);
-        let nxft = n.cross(&out.f_t);
+        let out = hertz_mindlin::<R, T>(params, &input, &mut c.hist[s], dt);
         c.out_f[s] = out.force;
-        c.out_t_lo[s] = nxft * ra + out.m_roll;
-        c.out_t_hi[s] = nxft * rb - out.m_roll;
+        if T::ACTIVE {
+            let nxft = n.cross(&out.f_t);
+            c.out_t_lo[s] = nxft * ra + out.m_roll;
+            c.out_t_hi[s] = nxft * rb - out.m_roll;
+        } else {
+            c.out_t_lo[s] = out.m_roll;
+            c.out_t_hi[s] = -out.m_roll;
+        }
     }
 
     for i in 0..p.n_owned {
@@ -121,7 +133,11 @@ pub fn compute<R: Rolling>(
                 delta_n: wc.delta_n,
                 r_eff: ri,
                 m_eff: mi,
-                v_ij: p.vel[i] - wc.v_wall + v_rot,
+                v_ij: if T::ACTIVE {
+                    p.vel[i] - wc.v_wall + v_rot
+                } else {
+                    p.vel[i] - wc.v_wall
+                },
                 v_rot,
                 w_rel: wi - wc.w_wall,
                 r_i: ri,
@@ -130,9 +146,13 @@ pub fn compute<R: Rolling>(
                 m_j: f64::INFINITY,
             };
             let params = table.get(p.material[i], walls[w].material);
-            let out = hertz_mindlin::<R>(params, &input, &mut c.wall_hist[k], dt);
+            let out = hertz_mindlin::<R, T>(params, &input, &mut c.wall_hist[k], dt);
             f += out.force;
-            t += wc.n.cross(&out.f_t) * ri + out.m_roll;
+            if T::ACTIVE {
+                t += wc.n.cross(&out.f_t) * ri + out.m_roll;
+            } else {
+                t += out.m_roll;
+            }
         }
         p.force[i] = f;
         p.torque[i] = t;

@@ -27,6 +27,27 @@ impl RollingLaw {
     }
 }
 
+/// The tangential law of every contact of a scene (`contact.tangential`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TangentialModel {
+    /// Mindlin spring with limited tangential overlap and Coulomb friction (the default).
+    History,
+    /// Frictionless, normal-only contacts: friction treated as 0, no tangential history, and
+    /// the tangential code compiled out of the force loop.
+    None,
+}
+
+impl TangentialModel {
+    pub const NAMES: &'static [&'static str] = &["history", "none"];
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "history" => Some(Self::History),
+            "none" => Some(Self::None),
+            _ => None,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
     pub name: String,
@@ -113,6 +134,7 @@ impl PairParams {
 pub struct PairTable {
     n: usize,
     params: Vec<PairParams>,
+    tangential: TangentialModel,
 }
 
 impl PairTable {
@@ -134,7 +156,25 @@ impl PairTable {
                 ));
             }
         }
-        PairTable { n, params }
+        PairTable {
+            n,
+            params,
+            tangential: TangentialModel::History,
+        }
+    }
+    /// The same table with another tangential law; `None` also sets every pair's friction to
+    /// 0, so anything reading the table sees the frictionless contacts the loop computes.
+    pub fn with_tangential(mut self, model: TangentialModel) -> Self {
+        self.tangential = model;
+        if model == TangentialModel::None {
+            for p in &mut self.params {
+                p.friction = 0.0;
+            }
+        }
+        self
+    }
+    pub fn tangential(&self) -> TangentialModel {
+        self.tangential
     }
     #[inline(always)]
     pub fn get(&self, a: u16, b: u16) -> &PairParams {

@@ -123,6 +123,12 @@ impl HistoryRows {
         }
         self.wall_start.push(self.wall.len() as u32);
     }
+    /// Drops the rows whose flag is set, keeping the order of the rest (the same selection as
+    /// `Particles::remove_owned`).
+    pub fn remove_rows(&self, remove: &[bool]) -> HistoryRows {
+        let keep: Vec<usize> = (0..self.rows()).filter(|&i| !remove[i]).collect();
+        self.permute(&keep)
+    }
     /// New row `k` takes old row `perm[k]` (the same permutation as `Particles::permute_owned`).
     pub fn permute(&self, perm: &[usize]) -> HistoryRows {
         let mut out = HistoryRows::empty(0);

@@ -9,10 +9,13 @@
 //! forces ; kick(dt/2) ; check (NaN, runaway speed)
 //! ```
 
-use super::contact::{ConstantRolling, DynRolling, EpsdRolling, NoRolling, ViscousRolling};
+use super::contact::{
+    ConstantRolling, DynRolling, EpsdRolling, HistoryTangential, NoRolling, NoTangential,
+    Tangential, ViscousRolling,
+};
 use super::forces::{self, ForceStats};
 use super::integrate;
-use super::material::{PairTable, RollingLaw};
+use super::material::{PairTable, RollingLaw, TangentialModel};
 use super::neighbour::{BuildStats, CellGrid, Contacts, HistoryRows};
 use super::particles::{ParticleState, Particles, V3};
 use super::walls::{Wall, WallFrame};
@@ -39,6 +42,13 @@ pub struct Physics {
 }
 
 impl Physics {
+    /// The box outside which a particle has left the scene and is removed: the bounds grown
+    /// by one neighbour cutoff (2 r_max + skin), so a particle touching a wall on the boundary
+    /// is never removed.
+    pub fn removal_box(&self) -> (V3, V3) {
+        let m = V3::repeat(2.0 * self.max_radius + self.skin);
+        (self.bounds.0 - m, self.bounds.1 + m)
+    }
     pub fn neighbour_grid(&self) -> CellGrid {
         CellGrid::new(
             self.bounds.0,
@@ -49,13 +59,14 @@ impl Physics {
     pub fn frames(&self, t: f64) -> Vec<WallFrame> {
         self.walls.iter().map(|w| w.frame(t)).collect()
     }
-    /// The largest distance any wall surface can move per step (the rebuild criterion counts
-    /// it like a particle displacement).
+    /// The largest distance any wall surface can move towards a particle per step (the
+    /// rebuild criterion counts it like a particle displacement; a drum turning about its own
+    /// axis counts nothing).
     pub fn wall_step_travel(&self) -> f64 {
         let ext = (self.bounds.1 - self.bounds.0).norm();
         self.walls
             .iter()
-            .map(|w| w.max_surface_speed(ext))
+            .map(|w| w.max_gap_rate(ext))
             .fold(0.0, f64::max)
             * self.dt
     }
@@ -153,6 +164,33 @@ impl Store {
         history.permute(&perm)
     }
 
+    /// Removes the owned particles outside `bounds` (a particle that fell out of the scene:
+    /// through the silo's bin, out of an open drum end) with their history rows; ghosts must
+    /// be absent. Returns the remaining rows and the removed ids, in slot order. Run it at a
+    /// rebuild, where the history is exported by id anyway. Remaining particles keep their
+    /// order, and a removed particle's partners forget it the way a separated contact is
+    /// forgotten, so removal leaves the physics of the rest untouched.
+    pub fn remove_outside(
+        &mut self,
+        bounds: (V3, V3),
+        history: HistoryRows,
+    ) -> (HistoryRows, Vec<u64>) {
+        let (lo, hi) = bounds;
+        let n = self.p.n_owned;
+        let out: Vec<bool> = self.p.pos[..n]
+            .iter()
+            .map(|x| (0..3).any(|k| x[k] < lo[k] || x[k] > hi[k])) // NaN is the check's job
+            .collect();
+        if !out.contains(&true) {
+            return (history, Vec::new());
+        }
+        let gone = self.p.remove_owned(&out);
+        (
+            history.remove_rows(&out),
+            gone.iter().map(|s| s.id).collect(),
+        )
+    }
+
     /// Builds the neighbour lists against owned and ghost particles and resets the
     /// displacement reference.
     pub fn build(
@@ -171,7 +209,15 @@ impl Store {
         st
     }
 
+    /// The force stage, compiled for the scene's tangential law and (uniform) rolling law.
     pub fn forces(&mut self, phys: &Physics, frames: &[WallFrame]) -> ForceStats {
+        match phys.table.tangential() {
+            TangentialModel::History => self.forces_with::<HistoryTangential>(phys, frames),
+            TangentialModel::None => self.forces_with::<NoTangential>(phys, frames),
+        }
+    }
+
+    fn forces_with<T: Tangential>(&mut self, phys: &Physics, frames: &[WallFrame]) -> ForceStats {
         let (c, p, t, w, dt) = (
             &mut self.contacts,
             &mut self.p,
@@ -180,13 +226,15 @@ impl Store {
             phys.dt,
         );
         match t.uniform_law() {
-            Some(RollingLaw::None) => forces::compute::<NoRolling>(c, p, t, w, frames, dt),
+            Some(RollingLaw::None) => forces::compute::<NoRolling, T>(c, p, t, w, frames, dt),
             Some(RollingLaw::Constant) => {
-                forces::compute::<ConstantRolling>(c, p, t, w, frames, dt)
+                forces::compute::<ConstantRolling, T>(c, p, t, w, frames, dt)
             }
-            Some(RollingLaw::Viscous) => forces::compute::<ViscousRolling>(c, p, t, w, frames, dt),
-            Some(RollingLaw::Epsd) => forces::compute::<EpsdRolling>(c, p, t, w, frames, dt),
-            None => forces::compute::<DynRolling>(c, p, t, w, frames, dt),
+            Some(RollingLaw::Viscous) => {
+                forces::compute::<ViscousRolling, T>(c, p, t, w, frames, dt)
+            }
+            Some(RollingLaw::Epsd) => forces::compute::<EpsdRolling, T>(c, p, t, w, frames, dt),
+            None => forces::compute::<DynRolling, T>(c, p, t, w, frames, dt),
         }
     }
 
@@ -289,6 +337,8 @@ pub struct DemSystem {
     pub time: f64,
     pub step: u64,
     pub rebuilds: u64,
+    /// Ids of the particles removed for leaving the scene (`Physics::removal_box`).
+    pub removed: Vec<u64>,
     frames: Vec<WallFrame>,
     wall_travel: f64,
     dirty: bool,
@@ -305,6 +355,7 @@ impl DemSystem {
             time: 0.0,
             step: 0,
             rebuilds: 0,
+            removed: Vec::new(),
             frames,
             wall_travel: 0.0,
             dirty: true,
@@ -326,6 +377,8 @@ impl DemSystem {
     }
 
     fn rebuild(&mut self, hist: HistoryRows) -> BuildStats {
+        let (hist, gone) = self.store.remove_outside(self.phys.removal_box(), hist);
+        self.removed.extend(gone);
         let hist = self.store.sort_owned(&self.grid, hist);
         self.rebuilds += 1;
         self.wall_travel = 0.0;
