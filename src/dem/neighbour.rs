@@ -199,11 +199,35 @@ impl Contacts {
         );
         let mut stats = BuildStats::default();
 
-        // Bin every particle (owned and ghost) by cell: a counting sort, stable in slot order.
+        // Bin every particle (owned and ghost) by cell: a counting sort, stable in slot order,
+        // over the cells of the store's own bounding box only. A rank holds a small piece of
+        // the domain: sizing the bins by the whole grid would charge every rank a cost that
+        // grows with the domain instead of with its own particles.
+        let global: Vec<[usize; 3]> = p.pos.iter().map(|x| grid.coords(x)).collect();
+        let mut lo = [usize::MAX; 3];
+        let mut hi = [0usize; 3];
+        for c in &global {
+            for k in 0..3 {
+                lo[k] = lo[k].min(c[k]);
+                hi[k] = hi[k].max(c[k]);
+            }
+        }
+        if global.is_empty() {
+            lo = [0; 3];
+        }
+        let local = CellGrid {
+            origin: grid.origin + V3::new(lo[0] as f64, lo[1] as f64, lo[2] as f64) * grid.size,
+            size: grid.size,
+            dims: [0, 1, 2].map(|k| hi[k].saturating_sub(lo[k]) + 1),
+        };
+        let grid = &local;
         let nc = grid.n_cells();
         self.cell_start.clear();
         self.cell_start.resize(nc + 1, 0);
-        let cells: Vec<u32> = p.pos.iter().map(|x| grid.cell_of(x) as u32).collect();
+        let cells: Vec<u32> = global
+            .iter()
+            .map(|c| grid.index([c[0] - lo[0], c[1] - lo[1], c[2] - lo[2]]) as u32)
+            .collect();
         for &c in &cells {
             self.cell_start[c as usize + 1] += 1;
         }
@@ -229,7 +253,10 @@ impl Contacts {
             let xi = p.pos[i];
             let ri = p.radius[i];
             let idi = p.id[i];
-            let c = grid.coords(&xi);
+            // The same cell the particle was binned in (not recomputed from the local origin,
+            // whose rounding could differ at a cell face).
+            let g = global[i];
+            let c = [g[0] - lo[0], g[1] - lo[1], g[2] - lo[2]];
             self.row_scratch.clear();
             for z in c[2].saturating_sub(1)..=(c[2] + 1).min(dz - 1) {
                 for y in c[1].saturating_sub(1)..=(c[1] + 1).min(dy - 1) {
