@@ -1,21 +1,23 @@
 #!/usr/bin/env bash
-# Cost per particle-step and bytes per particle at 1e4, 1e5 and 1e6 particles: a dense bed
-# (experiments/scenes/bench-bed.toml) of n^3 spheres on a lattice of 1.01 diameters, run for
-# 10000 steps of 1e-6 s on one core. The cost should stay flat as n grows.
+# Cost per particle-step and bytes per particle at 1e4, 1e5 and 1e6 particles: a bed
+# (experiments/scenes/bench-bed.toml) of n x n x 22 spheres on a lattice of 1.01 diameters that
+# collapses into contact, run for 10000 steps of 1e-6 s on one core. Every size has the same
+# 22 layers (so the same contacts per particle); only the floor grows. The cost per
+# particle-step should stay flat as n grows.
 #
-#   benches/scaling.sh [sizes...]     (default: 22 47 100, i.e. 1.06e4, 1.04e5, 1e6 particles)
+#   benches/scaling.sh [n...]     (default: 22 67 213, i.e. 1.06e4, 9.9e4, 9.98e5 particles)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=${DEMBAL_BIN:-target/release/dembal}
 [ -x "$bin" ] || cargo build --release
 sizes=("$@")
-[ ${#sizes[@]} -gt 0 ] || sizes=(22 47 100)
+[ ${#sizes[@]} -gt 0 ] || sizes=(22 67 213)
 printf "%10s %8s %12s %16s %14s %14s %10s\n" particles steps wall_s particle_steps/s ns/particle-step bytes/particle contacts
 for n in "${sizes[@]}"; do
-  read -r side height count < <(python3 -c "d=0.002; s=1.01*d; L=(${n}-1)*s+d; print(L, 1.4*L, ${n}**3)")
+  read -r side top height count < <(python3 -c "d=0.002; s=1.01*d; L=(${n}-1)*s+d; T=21*s+d; print(L, T, 1.4*T, ${n}*${n}*22)")
   out=$(taskset -c "${BENCH_CPU:-0}" "$bin" sim experiments/scenes/bench-bed.toml -q --json \
     --set "domain.max=[$side, $side, $height]" --set "walls.0.max=[$side, $side, $height]" \
-    --set "insertion.0.region.max=[$side, $side, $side]" --set "insertion.0.count=$count")
+    --set "insertion.0.region.max=[$side, $side, $top]" --set "insertion.0.count=$count")
   python3 - "$out" <<'PY'
 import json, sys
 s = json.loads(sys.argv[1])

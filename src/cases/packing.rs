@@ -9,6 +9,8 @@ use crate::dem::{Particles, V3};
 pub const CORE_MARGIN_DIAMETERS: f64 = 2.0;
 /// Sampling points per diameter along each axis.
 pub const SAMPLES_PER_DIAMETER: f64 = 6.0;
+/// Upper bound on the number of sampling points.
+pub const MAX_SAMPLES: f64 = 4.0e6;
 
 pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
     let mut m = Metrics::new();
@@ -50,7 +52,10 @@ pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
     for i in 0..n {
         cells[grid.cell_of(&p.pos[i])].push(i);
     }
-    let h = d / SAMPLES_PER_DIAMETER;
+    // Spacing d/6, coarsened for large beds so the estimate stays a few million samples
+    // (sampling error ~ 1/sqrt(samples), already well below 1e-3 there).
+    let vol = (0..3).map(|k| hi[k] - lo[k]).product::<f64>();
+    let h = (d / SAMPLES_PER_DIAMETER).max((vol / MAX_SAMPLES).cbrt());
     let counts = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / h).floor() as usize);
     let mut inside = 0u64;
     let mut total = 0u64;

@@ -144,6 +144,10 @@ impl Store {
             k.vmax2
         }
     }
+    /// `half_kick` then `drift`, fused into one pass over the arrays.
+    pub fn kick_drift(&mut self, phys: &Physics) -> f64 {
+        integrate::kick_drift(&mut self.p, phys.gravity, 0.5 * phys.dt, phys.dt)
+    }
     pub fn drift(&mut self, phys: &Physics) -> f64 {
         integrate::drift(&mut self.p, phys.dt)
     }
@@ -399,8 +403,7 @@ impl DemSystem {
 
     pub fn step(&mut self) -> Result<StepInfo, NumericalError> {
         let phys = &self.phys;
-        self.store.half_kick(phys);
-        let d2 = self.store.drift(phys);
+        let d2 = self.store.kick_drift(phys);
         self.step += 1;
         self.time = self.step as f64 * phys.dt;
         self.frames = phys.frames(self.time);

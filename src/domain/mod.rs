@@ -26,6 +26,8 @@
 //! reduced weights by a deterministic partitioner (under MPI each rank would run it, or rank 0
 //! would broadcast it); nothing else is shared between ranks.
 
+#[cfg(feature = "mpi")]
+pub mod mpi;
 pub mod rank;
 pub mod transport;
 pub mod wire;
@@ -150,6 +152,9 @@ pub struct Domain<T: Transport = InProcess> {
     lb_pending: bool,
     threads: usize,
     n_total: usize,
+    /// The clock of the per-rank work figures: thread CPU time for virtual ranks (they share
+    /// cores and threads), a wall clock when the transport says each rank owns a process.
+    clock: fn() -> f64,
 }
 
 /// Runs `f` on every rank, on up to `threads` threads (ranks are taken one at a time from a
@@ -176,12 +181,21 @@ fn par<F: Fn(&mut Rank) + Sync>(ranks: &mut [Rank], threads: usize, f: F) {
     });
 }
 
-/// Thread CPU seconds of `f`.
+/// Seconds of `f` on `clock` (see `Domain::clock`).
 #[inline]
-fn cpu<R>(f: impl FnOnce() -> R) -> (R, f64) {
-    let t0 = thread_cpu_time();
+fn cpu<R>(clock: fn() -> f64, f: impl FnOnce() -> R) -> (R, f64) {
+    let t0 = clock();
     let r = f();
-    (r, thread_cpu_time() - t0)
+    (r, clock() - t0)
+}
+
+/// Monotonic wall-clock seconds since the first call (the per-rank clock under MPI).
+fn wall_now() -> f64 {
+    static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    START
+        .get_or_init(std::time::Instant::now)
+        .elapsed()
+        .as_secs_f64()
 }
 
 impl<T: Transport> Domain<T> {
@@ -195,6 +209,11 @@ impl<T: Transport> Domain<T> {
         let ngrid = phys.neighbour_grid();
         let frames = phys.frames(0.0);
         let ranks = transport.hosted().map(|r| Rank::new(r as u32)).collect();
+        let clock = if transport.wall_clocks() {
+            wall_now
+        } else {
+            thread_cpu_time
+        };
         Domain {
             phys,
             ngrid,
@@ -211,6 +230,7 @@ impl<T: Transport> Domain<T> {
             lb_pending: false,
             threads: threads.max(1),
             n_total: 0,
+            clock,
         }
     }
 
@@ -274,14 +294,14 @@ impl<T: Transport> Domain<T> {
         self.frames = self.phys.frames(self.time);
         self.wall_travel += self.phys.wall_step_travel();
         let dirty = self.dirty;
+        let clock = self.clock;
         let phys = &self.phys;
         par(&mut self.ranks, self.threads, |r| {
             r.work = RankWork::default();
             r.lb_migration_s = 0.0;
             r.lb_rebuild_s = 0.0;
-            let (_, t) = cpu(|| {
-                r.store.half_kick(phys);
-                r.d2 = r.store.drift(phys);
+            let (_, t) = cpu(clock, || {
+                r.d2 = r.store.kick_drift(phys);
                 if !dirty {
                     r.apply_needed();
                     r.pack_kinematics();
@@ -297,9 +317,10 @@ impl<T: Transport> Domain<T> {
     /// Particle counts per background cell over all ranks (positions of now). Each rank's
     /// counting is booked on its step time.
     pub fn cell_counts(&mut self) -> Vec<u32> {
+        let clock = self.clock;
         let grid = &self.decomp.grid;
         par(&mut self.ranks, self.threads, |r| {
-            let (_, t) = cpu(|| r.encode_counts(grid));
+            let (_, t) = cpu(clock, || r.encode_counts(grid));
             r.work.cpu_s += t;
         });
         let local: Vec<Vec<u8>> = self
@@ -356,7 +377,7 @@ impl<T: Transport> Domain<T> {
         let (ke, mass) = (self.transport.sum(&ke), self.transport.sum(&mass));
         // (NaN was mapped to infinity above, so a plain comparison catches it.)
         if vmax2 > limit * limit {
-            return Err(self.trouble(limit));
+            return Err(self.trouble(limit, vmax2));
         }
         if ke > self.phys.energy_per_mass * mass {
             return Err(self.energy_trouble(ke, mass));
@@ -388,7 +409,7 @@ impl<T: Transport> Domain<T> {
     }
 
     /// The ranks' reports of a failed check, merged (NaN before runaway).
-    fn trouble(&self, limit: f64) -> NumericalError {
+    fn trouble(&self, limit: f64, vmax2: f64) -> NumericalError {
         let errs: Vec<NumericalError> = self
             .ranks
             .iter()
@@ -403,6 +424,19 @@ impl<T: Transport> Domain<T> {
                 )
             })
             .collect();
+        if errs.is_empty() {
+            // The failing rank is in another process (MPI): it names the particles; here
+            // only the global figure is known (NaN was mapped to infinity by the reduction).
+            return NumericalError {
+                step: self.step,
+                time: self.time,
+                kind: crate::dem::system::TroubleKind::Runaway {
+                    speed: vmax2.sqrt(),
+                    limit,
+                },
+                particles: Vec::new(),
+            };
+        }
         let nan = errs
             .iter()
             .any(|e| e.kind == crate::dem::system::TroubleKind::NotFinite);
@@ -436,9 +470,10 @@ impl<T: Transport> Domain<T> {
     /// Returns the particles that changed rank.
     fn rebuild_phases(&mut self) -> u64 {
         let lb = self.lb_pending;
+        let clock = self.clock;
         let decomp = &self.decomp;
         par(&mut self.ranks, self.threads, |r| {
-            let (_, t) = cpu(|| {
+            let (_, t) = cpu(clock, || {
                 r.outbox.clear();
                 r.pack_migrants(decomp);
             });
@@ -452,8 +487,8 @@ impl<T: Transport> Domain<T> {
         let ngrid = &self.ngrid;
         let decomp = &self.decomp;
         par(&mut self.ranks, self.threads, |r| {
-            let (_, t) = cpu(|| r.unpack_migrants(ngrid));
-            let (_, t2) = cpu(|| r.pack_ghosts(decomp));
+            let (_, t) = cpu(clock, || r.unpack_migrants(ngrid));
+            let (_, t2) = cpu(clock, || r.pack_ghosts(decomp));
             if lb {
                 r.lb_migration_s += t;
                 r.lb_rebuild_s += t2;
@@ -471,11 +506,12 @@ impl<T: Transport> Domain<T> {
     /// Ghost unpack (and list build after a rebuild), forces, and the closing kick.
     fn final_phase(&mut self, built: bool, kick: bool) {
         let lb = std::mem::take(&mut self.lb_pending) && built;
+        let clock = self.clock;
         let (phys, ngrid, frames, decomp) =
             (&self.phys, &self.ngrid, &self.frames[..], &self.decomp);
         par(&mut self.ranks, self.threads, |r| {
             if built {
-                let (_, t) = cpu(|| {
+                let (_, t) = cpu(clock, || {
                     r.unpack_ghosts();
                     r.build(phys, ngrid, frames);
                     r.request_needed();
@@ -486,7 +522,7 @@ impl<T: Transport> Domain<T> {
                     r.work.cpu_s += t;
                 }
             }
-            let (_, t) = cpu(|| {
+            let (_, t) = cpu(clock, || {
                 if !built {
                     r.unpack_kinematics();
                 }
@@ -521,6 +557,55 @@ impl<T: Transport> Domain<T> {
         all
     }
 
+    /// Whether some ranks live in other processes (MPI): then anything global about the
+    /// particles must go through the transport.
+    pub fn distributed(&self) -> bool {
+        self.transport.hosted().len() < self.transport.size()
+    }
+
+    /// Every rank's owned particle states, indexed by rank, on every process. Collective
+    /// under MPI (an allgather of the encoded states); in process a plain copy.
+    pub fn gather_rank_states(&mut self) -> Vec<Vec<ParticleState>> {
+        let own = |r: &Rank| -> Vec<ParticleState> {
+            (0..r.store.p.n_owned).map(|i| r.store.p.state(i)).collect()
+        };
+        if !self.distributed() {
+            return self.ranks.iter().map(own).collect();
+        }
+        let local: Vec<Vec<u8>> = self
+            .ranks
+            .iter()
+            .map(|r| {
+                let mut w = wire::Writer::with_count_slot();
+                for s in own(r) {
+                    w.state(&s);
+                }
+                w.set_count(r.store.p.n_owned as u32);
+                w.buf
+            })
+            .collect();
+        self.transport
+            .allgather(local)
+            .iter()
+            .map(|buf| {
+                let mut rd = Reader::new(buf);
+                (0..rd.u32()).map(|_| rd.state()).collect()
+            })
+            .collect()
+    }
+
+    /// Every particle's state over all ranks, sorted by id, on every process (collective
+    /// under MPI; `gather_states` when every rank is hosted here).
+    pub fn all_states(&mut self) -> Vec<ParticleState> {
+        if !self.distributed() {
+            return self.gather_states();
+        }
+        let mut all: Vec<ParticleState> =
+            self.gather_rank_states().into_iter().flatten().collect();
+        all.sort_by_key(|s| s.id);
+        all
+    }
+
     /// The contact history of particle `id` (None if no hosted rank owns it).
     pub fn history_of(&self, id: u64) -> Option<ParticleHistory> {
         for r in &self.ranks {
@@ -540,8 +625,9 @@ impl<T: Transport> Domain<T> {
             .map(|r| r.id)
     }
 
-    /// Kinetic energy summed in particle-id order, so it does not depend on the decomposition.
-    pub fn kinetic_energy(&self) -> f64 {
+    /// Kinetic energy summed in particle-id order, so it does not depend on the decomposition
+    /// (collective under MPI: the per-particle energies are gathered, then summed in id order).
+    pub fn kinetic_energy(&mut self) -> f64 {
         let mut e: Vec<(u64, f64)> = Vec::with_capacity(self.n_total);
         for r in &self.ranks {
             let p = &r.store.p;
@@ -551,6 +637,24 @@ impl<T: Transport> Domain<T> {
                     0.5 * p.mass[i] * p.vel[i].norm_squared()
                         + 0.5 * p.inertia(i) * p.omega[i].norm_squared(),
                 ));
+            }
+        }
+        if self.distributed() {
+            let mut w = wire::Writer::with_count_slot();
+            for (id, x) in &e {
+                w.u64(*id);
+                w.f64(*x);
+            }
+            w.set_count(e.len() as u32);
+            e.clear();
+            // All of this process's energies in its first buffer, empty lists in the others.
+            let mut local = vec![0u32.to_le_bytes().to_vec(); self.ranks.len()];
+            local[0] = w.buf;
+            for buf in self.transport.allgather(local) {
+                let mut rd = Reader::new(&buf);
+                for _ in 0..rd.u32() {
+                    e.push((rd.u64(), rd.f64()));
+                }
             }
         }
         e.sort_unstable_by_key(|x| x.0);
