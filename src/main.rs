@@ -3,8 +3,18 @@
 //! stderr with the exit code set; results go to stdout.
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::{Path, PathBuf};
+
+/// How the ranks of `dembal sim` talk.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum TransportKind {
+    /// `balance.ranks` virtual ranks in this process.
+    InProcess,
+    /// One process per rank under `mpirun -n R` (`balance.ranks` is set from the world size);
+    /// needs a build with `--features mpi`.
+    Mpi,
+}
 
 #[derive(Parser)]
 #[command(
@@ -34,6 +44,9 @@ enum Cmd {
         /// Write VTU frames (overrides output.vtu).
         #[arg(long)]
         vtu: bool,
+        /// How ranks talk: virtual ranks in this process, or MPI processes.
+        #[arg(long, value_enum, default_value_t = TransportKind::InProcess)]
+        transport: TransportKind,
     },
     /// Run an experiment matrix: every unfinished run, results under results/<name>/.
     Run {
@@ -80,6 +93,128 @@ fn main() {
     }
 }
 
+fn print_summary(s: &dembal::sim::RunSummary, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(s)?);
+        return Ok(());
+    }
+    println!(
+        "{}: {} particles, {} steps in {:.2} s ({:.3e} particle-steps/s), digest {}",
+        s.scene, s.particles, s.steps, s.wall_s, s.particle_steps_per_s, s.state_digest
+    );
+    let kind = if s.transport == "mpi" {
+        "MPI rank(s)"
+    } else {
+        "virtual rank(s)"
+    };
+    println!(
+        "  {} {kind}, {}: modelled parallel time {:.3} s ({}), {} rebalance(s) costing {:.3} s, imbalance mean {:.3} max {:.3}",
+        s.ranks, s.partitioner, s.modelled_parallel_s, s.modelled_parallel_note, s.lb_count, s.lb_time_s, s.imbalance_mean, s.imbalance_max
+    );
+    if s.transport == "mpi" {
+        println!(
+            "  measured wall time of the steps {:.3} s, communication wait max {:.3} s mean {:.3} s",
+            s.measured_wall_s, s.comm_wait_max_s, s.comm_wait_mean_s
+        );
+    }
+    for (k, v) in &s.metrics {
+        println!("  {k} = {v:.6}");
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "mpi"))]
+fn sim_mpi(_: &Path, _: &[String], _: &dembal::sim::SimOptions, _: bool) -> Result<()> {
+    anyhow::bail!(
+        "--transport mpi: this dembal was built without MPI; rebuild with \
+         `cargo build --release --features mpi` (needs OpenMPI and libclang) and run it under \
+         `mpirun -n R`"
+    )
+}
+
+/// `dembal sim --transport mpi`: one rank per process. `balance.ranks` is set from the MPI
+/// world size (a scene file's value is replaced, with a notice; a `--set balance.ranks` that
+/// disagrees is an error). Rank 0 prints the summary. An error after the run started ends the
+/// whole job (MPI_Abort), since it may be one rank's alone (rank 0's output) and the others
+/// would wait for it forever; a panic does the same through the session's hook.
+#[cfg(feature = "mpi")]
+fn sim_mpi(scene: &Path, set: &[String], opts: &dembal::sim::SimOptions, json: bool) -> Result<()> {
+    let session = dembal::domain::mpi::MpiSession::init().map_err(anyhow::Error::msg)?;
+    let (rank, size) = (session.rank(), session.size());
+    // Scene errors are the same on every rank and come before any communication: rank 0
+    // reports, then every rank finalises MPI and exits with the error code (a rank leaving
+    // without finalising would have mpirun kill rank 0 before it prints).
+    let sc = match mpi_scene(scene, set, size, rank == 0) {
+        Ok(sc) => sc,
+        Err(e) => {
+            if rank == 0 {
+                eprintln!("error: {e:#}");
+            }
+            drop(session);
+            std::process::exit(1);
+        }
+    };
+    // A test hook: `DEMBAL_MPI_PANIC_RANK=r` makes rank r panic once the job is running, to
+    // check that the others do not hang.
+    if std::env::var("DEMBAL_MPI_PANIC_RANK").ok() == Some(rank.to_string()) {
+        panic!("DEMBAL_MPI_PANIC_RANK={rank}: test panic");
+    }
+    let opts = dembal::sim::SimOptions {
+        quiet: opts.quiet || rank != 0,
+        vtu: opts.vtu,
+    };
+    match dembal::sim::run_with(&sc, &opts, session.transport(), 1) {
+        Ok(out) => {
+            if rank == 0 {
+                print_summary(&out.summary, json)?;
+            }
+            Ok(())
+        }
+        Err(e) => {
+            eprintln!(
+                "error: rank {rank} of {size}: running {}: {e}",
+                scene.display()
+            );
+            if size > 1 {
+                session.abort(1);
+            }
+            std::process::exit(1);
+        }
+    }
+}
+
+/// The scene with `balance.ranks` = the MPI world size.
+#[cfg(feature = "mpi")]
+fn mpi_scene(
+    scene: &Path,
+    set: &[String],
+    world: usize,
+    root: bool,
+) -> Result<dembal::config::Scene> {
+    for s in set {
+        if let Some((k, v)) = s.split_once('=') {
+            if k.trim() == "balance.ranks" && v.trim().parse::<usize>().ok() != Some(world) {
+                anyhow::bail!(
+                    "--set {s}: under MPI the rank count is the world size, {world} here; \
+                     drop the --set or run `mpirun -n {}`",
+                    v.trim()
+                );
+            }
+        }
+    }
+    let file = dembal::config::load_scene(scene, set)?;
+    if root && file.balance.ranks != world {
+        eprintln!(
+            "note: balance.ranks = {} in {} replaced by the MPI world size {world}",
+            file.balance.ranks,
+            scene.display()
+        );
+    }
+    let mut set = set.to_vec();
+    set.push(format!("balance.ranks={world}"));
+    Ok(dembal::config::load_scene(scene, &set)?)
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Sim {
@@ -88,31 +223,19 @@ fn run(cli: Cli) -> Result<()> {
             json,
             quiet,
             vtu,
+            transport,
         } => {
-            let sc = dembal::config::load_scene(&scene, &set)?;
             let opts = dembal::sim::SimOptions {
                 quiet,
                 vtu: vtu.then_some(true),
             };
+            if transport == TransportKind::Mpi {
+                return sim_mpi(&scene, &set, &opts, json);
+            }
+            let sc = dembal::config::load_scene(&scene, &set)?;
             let out = dembal::sim::run(&sc, &opts)
                 .with_context(|| format!("running {}", scene.display()))?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&out.summary)?);
-            } else {
-                let s = &out.summary;
-                println!(
-                    "{}: {} particles, {} steps in {:.2} s ({:.3e} particle-steps/s), digest {}",
-                    s.scene, s.particles, s.steps, s.wall_s, s.particle_steps_per_s, s.state_digest
-                );
-                println!(
-                    "  {} virtual rank(s), {}: modelled parallel time {:.3} s ({}), {} rebalance(s) costing {:.3} s, imbalance mean {:.3} max {:.3}",
-                    s.ranks, s.partitioner, s.modelled_parallel_s, s.modelled_parallel_note, s.lb_count, s.lb_time_s, s.imbalance_mean, s.imbalance_max
-                );
-                for (k, v) in &s.metrics {
-                    println!("  {k} = {v:.6}");
-                }
-            }
-            Ok(())
+            print_summary(&out.summary, json)
         }
         Cmd::Run {
             experiment,

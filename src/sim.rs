@@ -3,6 +3,12 @@
 //! grid's ranks and weights) and the run summary (`dembal sim`). The physics is in `dem`; this
 //! file only drives it, and owns the work accounting: the modelled parallel time is the sum
 //! over steps of the slowest rank's thread CPU time plus the balancing time.
+//!
+//! The same driver runs one rank per process under MPI (`run_with` and an `MpiTransport`):
+//! every process runs the whole loop on its own rank, and whatever is global (insertion's
+//! occupied positions, per-rank work figures, kinetic energy, digest, metrics, VTU frames) is
+//! gathered through the transport, so every process computes the same summary and rank 0
+//! writes it. The per-rank figures are then wall-clock seconds (see `Transport::wall_clocks`).
 
 pub use crate::balance::LbEvent;
 use crate::balance::{imbalance, rank_loads, Balancer};
@@ -11,7 +17,7 @@ use crate::config::Scene;
 use crate::dem::insertion::InsertionPlan;
 use crate::dem::neighbour::{CellGrid, HistoryRows};
 use crate::dem::{NumericalError, ParticleState, Particles, Store, V3};
-use crate::domain::{Decomposition, Domain, InProcess};
+use crate::domain::{Decomposition, Domain, InProcess, Transport};
 use crate::results::vtk::{atomic_write, VtuSeries};
 use crate::util::{peak_memory_bytes, Digest};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -95,11 +101,22 @@ pub struct RunSummary {
     pub lb_partition_s: f64,
     pub lb_migration_s: f64,
     pub lb_rebuild_s: f64,
+    /// `in-process` (virtual ranks) or `mpi` (one process per rank).
+    pub transport: String,
+    /// Wall time of the step loop (the slowest process under MPI): the measured counterpart
+    /// of `modelled_parallel_s`.
+    pub measured_wall_s: f64,
+    /// Wall seconds spent inside transport calls (communication and waiting at collectives),
+    /// the slowest and the mean rank; zero in process.
+    pub comm_wait_max_s: f64,
+    pub comm_wait_mean_s: f64,
     pub metrics: Metrics,
 }
 
 pub const MODELLED_NOTE: &str =
     "modelled from per-rank thread CPU time: sum over steps of the slowest rank plus balancing time";
+pub const MPI_NOTE: &str =
+    "measured under MPI from per-rank wall clocks: sum over steps of the slowest rank's compute (communication wait excluded) plus balancing time";
 
 #[derive(Debug)]
 pub enum SimError {
@@ -107,6 +124,8 @@ pub enum SimError {
     Insertion(String),
     Io(std::io::Error),
     Partition(partitioners::PartitionError),
+    /// The run cannot start as asked (e.g. the transport's rank count is not `balance.ranks`).
+    Setup(String),
 }
 
 impl std::fmt::Display for SimError {
@@ -116,6 +135,7 @@ impl std::fmt::Display for SimError {
             SimError::Insertion(e) => write!(f, "insertion failed: {e}"),
             SimError::Io(e) => write!(f, "output failed: {e}"),
             SimError::Partition(e) => write!(f, "partitioning failed: {e}"),
+            SimError::Setup(e) => write!(f, "{e}"),
         }
     }
 }
@@ -178,6 +198,20 @@ pub fn state_digest(stores: &[&Particles]) -> String {
             all.push((p.id[i], p.pos[i], p.vel[i], p.omega[i]));
         }
     }
+    digest_sorted(all)
+}
+
+/// `state_digest` of states gathered from every rank (any order).
+pub fn states_digest(states: &[ParticleState]) -> String {
+    digest_sorted(
+        states
+            .iter()
+            .map(|s| (s.id, s.pos, s.vel, s.omega))
+            .collect(),
+    )
+}
+
+fn digest_sorted(mut all: Vec<(u64, V3, V3, V3)>) -> String {
     all.sort_by_key(|x| x.0);
     let mut d = Digest::default();
     for (id, x, v, w) in &all {
@@ -292,11 +326,12 @@ pub struct StepOutcome {
     pub migrated: u64,
 }
 
-/// A scene on R virtual ranks: the domain, the balancer, the insertion schedule and the work
-/// accounting. `run` drives it to the end; tests step it and compare states.
-pub struct Simulation<'a> {
+/// A scene on R virtual ranks (or, with another transport, this process's ranks of R): the
+/// domain, the balancer, the insertion schedule and the work accounting. `run` drives it to
+/// the end; tests step it and compare states.
+pub struct Simulation<'a, T: Transport = InProcess> {
     pub scene: &'a Scene,
-    pub dom: Domain<InProcess>,
+    pub dom: Domain<T>,
     pub balancer: Balancer,
     inserter: Inserter,
     pub lb_events: Vec<LbEvent>,
@@ -320,7 +355,29 @@ impl<'a> Simulation<'a> {
     }
 
     pub fn with_threads(scene: &'a Scene, threads: usize) -> Result<Self, SimError> {
+        Self::with_transport(scene, InProcess::new(scene.balance.ranks), threads)
+    }
+}
+
+/// Per-rank figures of one step, gathered to every process: compute seconds, ghosts,
+/// balancing migration and rebuild seconds, partition seconds.
+type RankRow = [f64; 5];
+
+impl<'a, T: Transport> Simulation<'a, T> {
+    /// The scene on `transport`, whose rank count must be `balance.ranks`.
+    pub fn with_transport(
+        scene: &'a Scene,
+        transport: T,
+        threads: usize,
+    ) -> Result<Self, SimError> {
         let b = &scene.balance;
+        if transport.size() != b.ranks {
+            return Err(SimError::Setup(format!(
+                "balance.ranks = {} but the transport has {} ranks",
+                b.ranks,
+                transport.size()
+            )));
+        }
         let phys = &scene.phys;
         let grid = CellGrid::new(phys.bounds.0, phys.bounds.1, b.cell_size);
         let balancer = Balancer::new(
@@ -336,7 +393,7 @@ impl<'a> Simulation<'a> {
         .map_err(SimError::Partition)?;
         let (owner, _) = balancer.initial().map_err(SimError::Partition)?;
         let decomp = Decomposition::new(grid, b.ranks, owner);
-        let mut dom = Domain::new(phys.clone(), decomp, InProcess::new(b.ranks), threads);
+        let mut dom = Domain::new(phys.clone(), decomp, transport, threads);
         dom.insert(&scene.particles);
         let mut sim = Simulation {
             scene,
@@ -368,7 +425,7 @@ impl<'a> Simulation<'a> {
         }
         let occ: Vec<(V3, f64)> = self
             .dom
-            .gather_states()
+            .all_states()
             .iter()
             .map(|s| (s.pos, s.radius))
             .collect();
@@ -392,6 +449,7 @@ impl<'a> Simulation<'a> {
         self.particle_steps += self.dom.n_particles() as u64;
         self.dom.begin_step();
         let mut event = None;
+        let mut partition_s = 0.0;
         if let Some(due) = self.balancer.due(step) {
             let counts = self.dom.cell_counts();
             let t0 = Instant::now();
@@ -406,6 +464,7 @@ impl<'a> Simulation<'a> {
                 let after = rank_loads(&owner, &weights, ranks);
                 let moved_cells = self.dom.decomp.moved_cells(&owner);
                 self.dom.repartition(owner);
+                partition_s = t0.elapsed().as_secs_f64();
                 let (max, min) = (
                     loads.iter().copied().fold(0.0, f64::max),
                     loads.iter().copied().fold(f64::INFINITY, f64::min),
@@ -420,43 +479,37 @@ impl<'a> Simulation<'a> {
                     spread_before: if avg > 0.0 { (max - min) / avg } else { 0.0 },
                     migrated_particles: 0,
                     moved_cells,
-                    partition_s: t0.elapsed().as_secs_f64(),
+                    partition_s,
                     migration_s: 0.0,
                     rebuild_s: 0.0,
                 });
             }
         }
         let info = self.dom.end_step().map_err(SimError::Numerical)?;
+        let rows = self.rank_rows(partition_s);
         let mut max = 0.0f64;
         let mut sum = 0.0;
-        let mut ghosts = 0usize;
-        for (k, r) in self.dom.ranks.iter().enumerate() {
-            max = max.max(r.work.cpu_s);
-            sum += r.work.cpu_s;
-            ghosts += r.work.ghosts;
-            self.interval_cpu[k] += r.work.cpu_s;
-            self.rank_cpu_s += r.lb_migration_s + r.lb_rebuild_s;
+        let mut ghosts = 0.0;
+        for (k, row) in rows.iter().enumerate() {
+            max = max.max(row[0]);
+            sum += row[0];
+            ghosts += row[1];
+            self.interval_cpu[k] += row[0];
+            self.rank_cpu_s += row[2] + row[3];
         }
+        let n = rows.len() as f64;
         self.slowest_s += max;
-        self.mean_s += sum / self.dom.ranks.len() as f64;
+        self.mean_s += sum / n;
         self.interval_slowest += max;
-        self.interval_mean += sum / self.dom.ranks.len() as f64;
+        self.interval_mean += sum / n;
         self.rank_cpu_s += sum;
-        self.ghosts_sum += ghosts as f64;
+        self.ghosts_sum += ghosts;
         if let Some(mut ev) = event.take() {
             ev.migrated_particles = info.migrated;
-            ev.migration_s = self
-                .dom
-                .ranks
-                .iter()
-                .map(|r| r.lb_migration_s)
-                .fold(0.0, f64::max);
-            ev.rebuild_s = self
-                .dom
-                .ranks
-                .iter()
-                .map(|r| r.lb_rebuild_s)
-                .fold(0.0, f64::max);
+            // Every process partitioned (the same map): the slowest one is the event's cost.
+            ev.partition_s = rows.iter().map(|r| r[4]).fold(0.0, f64::max);
+            ev.migration_s = rows.iter().map(|r| r[2]).fold(0.0, f64::max);
+            ev.rebuild_s = rows.iter().map(|r| r[3]).fold(0.0, f64::max);
             self.lb_time_s += ev.partition_s + ev.migration_s + ev.rebuild_s;
             self.migrated_lb += ev.migrated_particles;
             self.lb_events.push(ev);
@@ -471,6 +524,40 @@ impl<'a> Simulation<'a> {
             balanced: false,
             migrated: info.migrated,
         })
+    }
+
+    /// This step's figures of every rank, in rank order (one allgather under MPI).
+    fn rank_rows(&mut self, partition_s: f64) -> Vec<RankRow> {
+        let row = |r: &crate::domain::Rank| -> RankRow {
+            [
+                r.work.cpu_s,
+                r.work.ghosts as f64,
+                r.lb_migration_s,
+                r.lb_rebuild_s,
+                partition_s,
+            ]
+        };
+        if !self.dom.distributed() {
+            return self.dom.ranks.iter().map(row).collect();
+        }
+        let local: Vec<Vec<u8>> = self
+            .dom
+            .ranks
+            .iter()
+            .map(|r| row(r).iter().flat_map(|x| x.to_le_bytes()).collect())
+            .collect();
+        self.dom
+            .transport
+            .allgather(local)
+            .iter()
+            .map(|b| {
+                let mut out = [0.0; 5];
+                for (x, c) in out.iter_mut().zip(b.chunks_exact(8)) {
+                    *x = f64::from_le_bytes(c.try_into().expect("8 bytes"));
+                }
+                out
+            })
+            .collect()
     }
 
     /// Per-rank summed cell weights now.
@@ -492,6 +579,13 @@ impl<'a> Simulation<'a> {
         let load_imbalance = if mean > 0.0 { slowest / mean } else { 1.0 };
         self.imbalance_max = self.imbalance_max.max(load_imbalance);
         let n = iv.len() as f64;
+        let ghosts: Vec<f64> = self
+            .dom
+            .ranks
+            .iter()
+            .map(|r| r.store.p.n_ghost() as f64)
+            .collect();
+        let ghosts = self.dom.transport.sum(&ghosts) as usize;
         StepRecord {
             step: self.dom.step,
             time: self.dom.time,
@@ -508,23 +602,26 @@ impl<'a> Simulation<'a> {
             weight_mean: loads.iter().sum::<f64>() / n,
             weight_min: loads.iter().copied().fold(f64::INFINITY, f64::min),
             weight_imbalance: imbalance(&loads),
-            ghosts: self.dom.ranks.iter().map(|r| r.store.p.n_ghost()).sum(),
+            ghosts,
             modelled_s: self.modelled_s(),
             lb_count: self.lb_events.len(),
         }
     }
 
-    /// Hash of every particle's state (see `state_digest`).
-    pub fn digest(&self) -> String {
+    /// Hash of every particle's state (see `state_digest`); collective under MPI.
+    pub fn digest(&mut self) -> String {
+        if self.dom.distributed() {
+            return states_digest(&self.dom.all_states());
+        }
         state_digest(&self.dom.stores())
     }
 
     /// Final metrics, computed on one store holding every particle in id order (so they do
-    /// not depend on the decomposition either).
-    pub fn metrics(&self) -> Metrics {
+    /// not depend on the decomposition either; collective under MPI).
+    pub fn metrics(&mut self) -> Metrics {
         let phys = &self.scene.phys;
         let mut store = Store::default();
-        for s in self.dom.gather_states() {
+        for s in self.dom.all_states() {
             store.p.push_owned(&s);
         }
         let ngrid = phys.neighbour_grid();
@@ -535,10 +632,29 @@ impl<'a> Simulation<'a> {
         cases::metrics(self.scene.case, &store, &phys.walls, &frames, phys.bounds)
     }
 
-    pub fn summary(&self, wall: f64) -> RunSummary {
+    /// The run summary; `loop_wall` is this process's wall time of the step loop. Collective
+    /// under MPI (every process gets the same figures but its own `wall_s`).
+    pub fn summary(&mut self, wall: f64, loop_wall: f64) -> RunSummary {
         let scene = self.scene;
         let n = self.dom.n_particles();
         let steps = self.dom.step;
+        let hosted = self.dom.ranks.len();
+        let bytes: Vec<f64> = self
+            .dom
+            .ranks
+            .iter()
+            .map(|r| (r.store.p.bytes() + r.store.contacts.bytes()) as f64)
+            .collect();
+        let bytes = self.dom.transport.sum(&bytes);
+        let measured_wall_s = self.dom.transport.max(&vec![loop_wall; hosted]);
+        // This process's wait, booked on its first rank (one rank per process under MPI).
+        let mut wait = vec![0.0; hosted];
+        wait[0] = self.dom.transport.wait_s();
+        let comm_wait_max_s = self.dom.transport.max(&wait);
+        let comm_wait_mean_s = self.dom.transport.sum(&wait) / self.balancer.ranks as f64;
+        let state_digest = self.digest();
+        let metrics = self.metrics();
+        let mpi = self.dom.transport.wall_clocks();
         RunSummary {
             scene: scene.name.clone(),
             particles: n,
@@ -548,8 +664,8 @@ impl<'a> Simulation<'a> {
             wall_s: wall,
             particle_steps_per_s: self.particle_steps as f64 / wall.max(1e-12),
             peak_memory_bytes: peak_memory_bytes(),
-            bytes_per_particle: self.dom.bytes() as f64 / n.max(1) as f64,
-            state_digest: self.digest(),
+            bytes_per_particle: bytes / n.max(1) as f64,
+            state_digest,
             rebuilds: self.dom.rebuilds,
             rayleigh_time_s: scene.limits.rayleigh_s,
             hertz_time_s: scene.limits.hertz_s,
@@ -557,7 +673,7 @@ impl<'a> Simulation<'a> {
             ranks: self.balancer.ranks,
             partitioner: self.balancer.partitioner_name().to_string(),
             modelled_parallel_s: self.modelled_s(),
-            modelled_parallel_note: MODELLED_NOTE.to_string(),
+            modelled_parallel_note: if mpi { MPI_NOTE } else { MODELLED_NOTE }.to_string(),
             rank_cpu_s: self.rank_cpu_s,
             lb_count: self.lb_events.len(),
             lb_time_s: self.lb_time_s,
@@ -584,22 +700,55 @@ impl<'a> Simulation<'a> {
                 .iter()
                 .map(|e| e.rebuild_s)
                 .fold(0.0, |a, b| a + b),
-            metrics: self.metrics(),
+            transport: if mpi { "mpi" } else { "in-process" }.to_string(),
+            measured_wall_s,
+            comm_wait_max_s,
+            comm_wait_mean_s,
+            metrics,
         }
     }
 
-    /// Writes the background grid of the current decomposition: a .vti ImageData file with
-    /// CellData "rank", "weight" and "particles", for ParaView's subdomain pictures.
-    fn write_grid(&mut self, series: &mut GridSeries) -> std::io::Result<()> {
+    /// Writes a VTU frame of the particles and the background grid of the current
+    /// decomposition: a .vti ImageData file with CellData "rank", "weight" and "particles",
+    /// for ParaView's subdomain pictures. Collective under MPI (the states are gathered); only
+    /// the process holding the series (rank 0) writes.
+    fn write_frame(
+        &mut self,
+        vtu: Option<&mut VtuSeries>,
+        grid: Option<&mut GridSeries>,
+    ) -> std::io::Result<()> {
+        let time = self.dom.time;
+        if self.dom.distributed() {
+            let per_rank: Vec<Particles> = self
+                .dom
+                .gather_rank_states()
+                .iter()
+                .map(|states| {
+                    let mut p = Particles::default();
+                    for s in states {
+                        p.push_owned(s);
+                    }
+                    p
+                })
+                .collect();
+            if let Some(v) = vtu {
+                v.write(time, &per_rank.iter().collect::<Vec<_>>())?;
+            }
+        } else if let Some(v) = vtu {
+            v.write(time, &self.dom.stores())?;
+        }
         let counts = self.dom.cell_counts();
         let weights = self.balancer.weights.cells(&counts);
-        series.write(
-            self.dom.time,
-            &self.dom.decomp.grid,
-            &self.dom.decomp.owner,
-            &weights,
-            &counts,
-        )
+        if let Some(g) = grid {
+            g.write(
+                time,
+                &self.dom.decomp.grid,
+                &self.dom.decomp.owner,
+                &weights,
+                &counts,
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -666,14 +815,32 @@ impl GridSeries {
 
 /// Runs a scene on `balance.ranks` virtual ranks (one rank: one subdomain, no ghosts).
 pub fn run(scene: &Scene, opts: &SimOptions) -> Result<SimOutcome, SimError> {
+    run_with(
+        scene,
+        opts,
+        InProcess::new(scene.balance.ranks),
+        rank_threads(),
+    )
+}
+
+/// Runs a scene on `transport` (its rank count must be `balance.ranks`). Every process of a
+/// distributed transport calls this and gets the same outcome; only the process hosting rank
+/// 0 writes files and shows progress.
+pub fn run_with<T: Transport>(
+    scene: &Scene,
+    opts: &SimOptions,
+    transport: T,
+    threads: usize,
+) -> Result<SimOutcome, SimError> {
     let start = Instant::now();
     let dt = scene.phys.dt;
     let total = (scene.end_time / dt).round() as u64;
-    let mut sim = Simulation::new(scene)?;
+    let root = transport.hosted().start == 0;
+    let mut sim = Simulation::with_transport(scene, transport, threads)?;
     let sample_every = ((scene.output.every / dt).round() as u64).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
     let vtu_every = ((scene.output.vtu_every / dt).round() as u64).max(1);
-    let mut vtu = if vtu_on {
+    let mut vtu = if vtu_on && root {
         Some(VtuSeries::new(Path::new(&scene.output.dir), &scene.name).map_err(SimError::Io)?)
     } else {
         None
@@ -683,25 +850,24 @@ pub fn run(scene: &Scene, opts: &SimOptions) -> Result<SimOutcome, SimError> {
         stem: scene.name.clone(),
         frames: Vec::new(),
     });
-    let mut progress = Progress::new(&scene.name, total, opts.quiet);
+    let mut progress = Progress::new(&scene.name, total, opts.quiet || !root);
     let mut records = Vec::new();
+    let loop_start = Instant::now();
     for step in 1..=total {
         sim.step()?;
         if step % sample_every == 0 || step == total {
             records.push(sim.record(start.elapsed().as_secs_f64()));
             progress.update(step, total, sim.dom.time, sim.dom.n_particles());
         }
-        if let (Some(v), Some(g)) = (&mut vtu, &mut grid_series) {
-            if step % vtu_every == 0 || step == total {
-                v.write(sim.dom.time, &sim.dom.stores())
-                    .map_err(SimError::Io)?;
-                sim.write_grid(g).map_err(SimError::Io)?;
-            }
+        if vtu_on && (step % vtu_every == 0 || step == total) {
+            sim.write_frame(vtu.as_mut(), grid_series.as_mut())
+                .map_err(SimError::Io)?;
         }
     }
     progress.finish();
+    let loop_wall = loop_start.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
-    let summary = sim.summary(wall);
+    let summary = sim.summary(wall, loop_wall);
     Ok(SimOutcome {
         summary,
         steps: records,

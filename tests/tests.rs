@@ -1,9 +1,12 @@
 //! The one integration test binary: every test module links once.
 
 mod balance_input;
+mod hard_cases;
 mod invariance;
+mod mpi;
 mod output;
 mod parquet_python;
 mod physics;
 mod runner;
 mod scene_errors;
+mod walls;

@@ -1,8 +1,12 @@
 //! Scene metrics: the figures each case reports in the JSON summary and the results tables.
 //! Generic figures (overlaps, coordination, kinetic energy) apply to every scene; a case adds
-//! its own (packing: the core solid fraction of the bed).
+//! its own (packing: the core solid fraction of the bed; drum: angle of repose and flowing
+//! layer; silo: discharged mass; V-blender: Lacey mixing index).
 
+pub mod drum;
 pub mod packing;
+pub mod silo;
+pub mod vblender;
 
 use crate::config::scene::CaseKind;
 use crate::dem::walls::Wall;
@@ -76,8 +80,12 @@ pub fn metrics(
     bounds: (crate::dem::V3, crate::dem::V3),
 ) -> Metrics {
     let mut m = contact_metrics(store, walls, frames);
-    if case == CaseKind::Packing {
-        m.extend(packing::metrics(&store.p, bounds));
+    match case {
+        CaseKind::Packing => m.extend(packing::metrics(&store.p, bounds)),
+        CaseKind::Drum => m.extend(drum::metrics(&store.p, walls)),
+        CaseKind::Silo => m.extend(silo::metrics(&store.p, walls)),
+        CaseKind::Vblender => m.extend(vblender::metrics(&store.p)),
+        CaseKind::Generic => {}
     }
     m
 }

@@ -179,6 +179,9 @@ pub struct RawRotation {
     pub omega: Option<f64>,
     #[serde(default)]
     pub rpm: Option<f64>,
+    /// Simulated time at which the rotation starts (default 0; at rest before).
+    #[serde(default)]
+    pub start: Option<f64>,
 }
 
 #[derive(Deserialize, Debug, Clone)]
@@ -1045,10 +1048,13 @@ fn wall_motion(c: &Check, key: &str, rotate: &Option<RawRotation>) -> Result<Mot
     if !omega.is_finite() {
         return Err(c.err(format!("{key}.rotate"), "the rotation speed must be finite"));
     }
+    let start = r.start.unwrap_or(0.0);
+    c.non_negative(&format!("{key}.rotate.start"), start)?;
     Ok(Motion::Rotate {
         point: c.finite3(&format!("{key}.rotate.point"), r.point)?,
         axis: c.unit(&format!("{key}.rotate.axis"), r.axis)?,
         omega,
+        start,
     })
 }
 

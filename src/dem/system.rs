@@ -61,12 +61,12 @@ impl Physics {
     }
     /// The largest distance any wall surface can move towards a particle per step (the
     /// rebuild criterion counts it like a particle displacement; a drum turning about its own
-    /// axis counts nothing).
+    /// axis counts nothing). Particles live in the removal box, so only wall points within it
+    /// matter: the reach is the farthest corner of that box from each wall's axis.
     pub fn wall_step_travel(&self) -> f64 {
-        let ext = (self.bounds.1 - self.bounds.0).norm();
         self.walls
             .iter()
-            .map(|w| w.max_gap_rate(ext))
+            .map(|w| w.max_gap_rate_in(self.removal_box()))
             .fold(0.0, f64::max)
             * self.dt
     }

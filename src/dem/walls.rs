@@ -85,11 +85,13 @@ pub struct Rectangle {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Motion {
     Fixed,
-    /// Rotation about the axis through `point` along unit `axis`, at `omega` rad/s.
+    /// Rotation about the axis through `point` along unit `axis`, at `omega` rad/s from time
+    /// `start` on (at rest before it: a drum or a blender filled first, then turned).
     Rotate {
         point: V3,
         axis: V3,
         omega: f64,
+        start: f64,
     },
 }
 
@@ -126,9 +128,19 @@ impl Wall {
         let active = t >= self.active.0 && t < self.active.1;
         let rot = match &self.motion {
             Motion::Fixed => None,
-            Motion::Rotate { point, axis, omega } => {
-                let r = Rotation3::from_axis_angle(&Unit::new_normalize(*axis), omega * t);
-                Some((r, *point, axis * *omega))
+            Motion::Rotate {
+                point,
+                axis,
+                omega,
+                start,
+            } => {
+                let (angle, w) = if t > *start {
+                    (omega * (t - start), *omega)
+                } else {
+                    (0.0, 0.0)
+                };
+                let r = Rotation3::from_axis_angle(&Unit::new_normalize(*axis), angle);
+                Some((r, *point, axis * w))
             }
         };
         WallFrame { active, rot }
@@ -195,12 +207,35 @@ impl Wall {
         }
     }
 
+    /// `max_gap_rate` over the box `bounds`: the reach is the farthest a point of the box can be
+    /// from the rotation axis (the distance to a line is convex, so a corner attains it).
+    pub fn max_gap_rate_in(&self, bounds: (V3, V3)) -> f64 {
+        let Motion::Rotate { point, axis, .. } = &self.motion else {
+            return 0.0;
+        };
+        let (lo, hi) = bounds;
+        let reach = (0..8)
+            .map(|k| {
+                let c = V3::new(
+                    if k & 1 == 0 { lo.x } else { hi.x },
+                    if k & 2 == 0 { lo.y } else { hi.y },
+                    if k & 4 == 0 { lo.z } else { hi.z },
+                );
+                (c - point).cross(axis).norm()
+            })
+            .fold(0.0, f64::max);
+        self.max_gap_rate(reach)
+    }
+
     /// Largest speed at which the wall's gap to a fixed point can change, for the
     /// neighbour-list rebuild criterion. A shape the rotation maps onto itself (a drum turning
     /// about its own axis, a cap or a plane perpendicular to the axis) moves only within its
     /// surface, so its gaps never change and it never forces a rebuild.
     pub fn max_gap_rate(&self, reach: f64) -> f64 {
-        let Motion::Rotate { point, axis, omega } = &self.motion else {
+        let Motion::Rotate {
+            point, axis, omega, ..
+        } = &self.motion
+        else {
             return 0.0;
         };
         // Tolerances: a misalignment of 1e-9 moves the surface by 1e-9 reach per radian,

@@ -23,8 +23,10 @@
 //! never read before the next rebuild replaces them): in free fall that removes almost all of
 //! the per-step ghost traffic, in a dense bed a part of it.
 //! The owner map is replicated: every rank holds the same copy, computed from globally
-//! reduced weights by a deterministic partitioner (under MPI each rank would run it, or rank 0
-//! would broadcast it); nothing else is shared between ranks.
+//! reduced weights by a deterministic partitioner (under MPI every process runs it on the
+//! allgathered cell counts); nothing else is shared between ranks. What is global about the
+//! particles (`all_states`, `kinetic_energy`) is gathered through the transport when some
+//! ranks live in other processes (`distributed`).
 
 #[cfg(feature = "mpi")]
 pub mod mpi;
@@ -371,10 +373,32 @@ impl<T: Transport> Domain<T> {
                 }
             })
             .collect();
-        let vmax2 = self.transport.max(&v);
-        let ke: Vec<f64> = self.ranks.iter().map(|r| r.kinetic).collect();
-        let mass: Vec<f64> = self.ranks.iter().map(|r| r.mass).collect();
-        let (ke, mass) = (self.transport.sum(&ke), self.transport.sum(&mass));
+        // One allgather of (vmax2, kinetic, mass) per rank instead of three reductions (under
+        // MPI each collective is a synchronisation), folded in rank order exactly as `max` and
+        // `sum` fold: the same bits as the three reductions.
+        let local: Vec<Vec<u8>> = self
+            .ranks
+            .iter()
+            .zip(&v)
+            .map(|(r, &v2)| {
+                [v2, r.kinetic, r.mass]
+                    .iter()
+                    .flat_map(|x| x.to_le_bytes())
+                    .collect()
+            })
+            .collect();
+        let all: Vec<[f64; 3]> = self
+            .transport
+            .allgather(local)
+            .iter()
+            .map(|b| {
+                let mut rd = Reader::new(b);
+                [rd.f64(), rd.f64(), rd.f64()]
+            })
+            .collect();
+        let vmax2 = all.iter().map(|x| x[0]).fold(f64::NEG_INFINITY, f64::max);
+        let ke: f64 = all.iter().map(|x| x[1]).sum();
+        let mass: f64 = all.iter().map(|x| x[2]).sum();
         // (NaN was mapped to infinity above, so a plain comparison catches it.)
         if vmax2 > limit * limit {
             return Err(self.trouble(limit, vmax2));
@@ -500,6 +524,11 @@ impl<T: Transport> Domain<T> {
         self.rebuilds += 1;
         self.wall_travel = 0.0;
         self.dirty = false;
+        if self.distributed() {
+            // (Exact: particle counts are far below 2^53.)
+            let m: Vec<f64> = self.ranks.iter().map(|r| r.migrated as f64).collect();
+            return self.transport.sum(&m) as u64;
+        }
         self.ranks.iter().map(|r| r.migrated).sum()
     }
 
@@ -600,8 +629,7 @@ impl<T: Transport> Domain<T> {
         if !self.distributed() {
             return self.gather_states();
         }
-        let mut all: Vec<ParticleState> =
-            self.gather_rank_states().into_iter().flatten().collect();
+        let mut all: Vec<ParticleState> = self.gather_rank_states().into_iter().flatten().collect();
         all.sort_by_key(|s| s.id);
         all
     }

@@ -1,8 +1,8 @@
 //! How ranks talk: personalised all-to-all exchanges of owned byte messages, and collective
 //! reductions. One process hosts one or more ranks: the in-process transport ("virtual ranks")
-//! hosts all of them, an MPI transport would host one. Every call is collective over all
-//! ranks, and the arguments are the messages/values of the ranks hosted here, so the domain
-//! code above is the same loop for both.
+//! hosts all of them, the MPI transport (`mpi.rs`, cargo feature `mpi`) hosts one. Every call
+//! is collective over all ranks, and the arguments are the messages/values of the ranks hosted
+//! here, so the domain code above is the same loop for both.
 //!
 //! Nothing here may rely on shared memory the MPI side cannot copy: messages are moved whole
 //! from the sender's outbox into the receiver's inbox, and reductions see only the values
@@ -32,6 +32,16 @@ pub trait Transport: Send {
     fn allgather(&mut self, local: Vec<Vec<u8>>) -> Vec<Vec<u8>>;
     /// Bytes moved by `exchange` so far (for the work accounting).
     fn bytes_sent(&self) -> u64;
+    /// Whether each rank runs in a process of its own, so its work is timed on a wall clock
+    /// (virtual ranks share threads: their work is timed on thread CPU clocks).
+    fn wall_clocks(&self) -> bool {
+        false
+    }
+    /// Wall seconds this process spent inside transport calls so far (communication plus
+    /// waiting for slower ranks); zero in process, where nothing waits.
+    fn wait_s(&self) -> f64 {
+        0.0
+    }
 }
 
 /// All R ranks in this process; a message is a `Vec<u8>` moved from one rank to another.

@@ -1,0 +1,133 @@
+//! Rotating drum: the dynamic angle of repose of the free surface and the depth of the flowing
+//! layer, measured in the mid-length slab of the drum (the middle third of its length, away from
+//! the end caps' friction).
+//!
+//! The drum is the scene's first uncut `Cylinder` wall (its mantle); z is up (cases.md).
+//! - Free surface: the cross-section is cut into bins one diameter wide along the horizontal
+//!   chord; the top of the highest particle of each bin is a surface point. A least-squares line
+//!   through the surface points of the central 60 % of the occupied chord (the ends curl at the
+//!   wall) gives the angle: `repose_angle_deg` = atan |slope|.
+//! - Flowing layer: particles within two diameters of the normal to the surface line through its
+//!   midpoint, binned by depth below the line (one diameter per bin); the flowing layer is the
+//!   top run of bins whose mean velocity along the surface points downhill, against the solid
+//!   body rotation that carries the bed up: `flowing_layer_depth_m` (and over d).
+
+use super::{max_diameter, Metrics};
+use crate::dem::walls::{Shape, Wall};
+use crate::dem::{Particles, V3};
+
+pub fn metrics(p: &Particles, walls: &[Wall]) -> Metrics {
+    let mut m = Metrics::new();
+    let Some(c) = walls.iter().find_map(|w| match &w.shape {
+        Shape::Cylinder(c) if c.cut.is_none() => Some(c),
+        _ => None,
+    }) else {
+        return m;
+    };
+    let n = p.n_owned;
+    if n < 10 {
+        return m;
+    }
+    let d = max_diameter(p);
+    let e = c.axis;
+    // Cross-section frame: h horizontal across the drum, z up.
+    let h = e.cross(&V3::z());
+    if h.norm() < 1e-6 {
+        return m; // vertical axis: not a rotating drum
+    }
+    let h = h.normalize();
+    let zc = h.cross(&e); // up, perpendicular to the axis
+    let (lo, hi) = (c.lo + (c.hi - c.lo) / 3.0, c.hi - (c.hi - c.lo) / 3.0);
+    let slab: Vec<(f64, f64, usize)> = (0..n)
+        .filter_map(|i| {
+            let r = p.pos[i] - c.base;
+            let s = r.dot(&e);
+            (s >= lo && s <= hi).then(|| (r.dot(&h), r.dot(&zc), i))
+        })
+        .collect();
+    m.insert("slab_particles".into(), slab.len() as f64);
+    if slab.len() < 10 {
+        return m;
+    }
+    let nb = ((2.0 * c.radius / d).ceil() as usize).max(1);
+    let mut top = vec![f64::NEG_INFINITY; nb];
+    for &(u, w, i) in &slab {
+        let b = (((u + c.radius) / d).floor().max(0.0) as usize).min(nb - 1);
+        top[b] = top[b].max(w + p.radius[i]);
+    }
+    let pts: Vec<(f64, f64)> = (0..nb)
+        .filter(|&b| top[b].is_finite())
+        .map(|b| (-c.radius + (b as f64 + 0.5) * d, top[b]))
+        .collect();
+    if pts.len() < 5 {
+        return m;
+    }
+    let (u0, u1) = (pts[0].0, pts[pts.len() - 1].0);
+    let span = u1 - u0;
+    let core: Vec<(f64, f64)> = pts
+        .iter()
+        .copied()
+        .filter(|&(u, _)| u >= u0 + 0.2 * span && u <= u1 - 0.2 * span)
+        .collect();
+    if core.len() < 3 {
+        return m;
+    }
+    let (a, b) = line_fit(&core);
+    m.insert("repose_angle_deg".into(), b.atan().abs().to_degrees());
+    m.insert("surface_points".into(), core.len() as f64);
+
+    // Flowing layer along the normal through the surface midpoint.
+    let um = 0.5 * (u0 + u1);
+    let t = V3::new(1.0, b, 0.0).normalize(); // along the surface in (u, w)
+    let nrm = V3::new(-t.y, t.x, 0.0); // up from the surface
+    let mid = V3::new(um, a + b * um, 0.0);
+    // Downhill along the surface: towards decreasing w.
+    let down = if t.y > 0.0 { -t } else { t };
+    let nbin = ((2.0 * c.radius / d).ceil() as usize).max(1);
+    let mut sum = vec![0.0; nbin];
+    let mut cnt = vec![0usize; nbin];
+    for &(u, w, i) in &slab {
+        let q = V3::new(u, w, 0.0) - mid;
+        if q.dot(&t).abs() > 2.0 * d {
+            continue;
+        }
+        let depth = -q.dot(&nrm);
+        if depth < 0.0 {
+            continue;
+        }
+        let k = ((depth / d).floor() as usize).min(nbin - 1);
+        let v = p.vel[i];
+        sum[k] += v.dot(&h) * down.x + v.dot(&zc) * down.y;
+        cnt[k] += 1;
+    }
+    let mut depth = 0.0;
+    for k in 0..nbin {
+        if cnt[k] == 0 {
+            continue;
+        }
+        if sum[k] / cnt[k] as f64 > 0.0 {
+            depth = (k + 1) as f64 * d;
+        } else {
+            break;
+        }
+    }
+    m.insert("flowing_layer_depth_m".into(), depth);
+    m.insert("flowing_layer_depth_over_d".into(), depth / d);
+    m
+}
+
+/// Least-squares line w = a + b u.
+pub fn line_fit(pts: &[(f64, f64)]) -> (f64, f64) {
+    let n = pts.len() as f64;
+    let (su, sw) = pts
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(u, w)| (a + u, b + w));
+    let (mu, mw) = (su / n, sw / n);
+    let (mut suu, mut suw) = (0.0, 0.0);
+    for &(u, w) in pts {
+        suu += (u - mu) * (u - mu);
+        suw += (u - mu) * (w - mw);
+    }
+    let b = if suu > 0.0 { suw / suu } else { 0.0 };
+    (mw - b * mu, b)
+}

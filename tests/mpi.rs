@@ -1,0 +1,266 @@
+//! The MPI transport (`cargo test --release --features mpi --test tests mpi`): the `dembal`
+//! binary of this build under `mpirun -n 2` and `-n 4` (oversubscribed) gives particle states
+//! bit-identical (state digest) to the in-process transport with the same R and to R = 1,
+//! after frequent rebalancing with every partitioner; the summary's global figures (metrics,
+//! migrations, balancing events) match too; rank 0 writes VTU frames of every particle; a
+//! panic on one rank ends the whole job instead of hanging it; a rank count that disagrees
+//! with the world size is a clear error. Built without the feature, it prints a notice and
+//! passes (the default build needs no MPI).
+
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn mpi_transport_skipped_without_the_feature() {
+    use std::io::Write;
+    // Straight to the stderr handle: eprintln! would be captured by the test harness.
+    let _ = writeln!(
+        std::io::stderr(),
+        "mpi tests skipped: built without the `mpi` feature \
+         (run `cargo test --release --features mpi --test tests mpi`)"
+    );
+}
+
+#[cfg(feature = "mpi")]
+mod with_mpi {
+    use dembal::config::scene::parse_scene;
+    use std::path::Path;
+    use std::process::{Command, Output, Stdio};
+    use std::time::{Duration, Instant};
+
+    /// The invariance tests' bed (700 particles thrown at each other and at the floor), for
+    /// 1000 steps: particles cross subdomain boundaries all along.
+    fn bed(out_dir: &Path) -> String {
+        format!(
+            r#"
+name = "bed"
+dt = 1e-5
+end_time = 0.01
+seed = 11
+gravity = [0.0, 0.0, -100.0]
+[domain]
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.02, 0.03]
+[materials.m]
+density = 1000.0
+youngs_modulus = 1.0e6
+poisson = 0.3
+restitution = 0.2
+friction = 0.4
+rolling_friction = 0.1
+[[walls]]
+type = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.02, 0.03]
+material = "m"
+[[insertion]]
+region = {{ min = [0.0005, 0.0005, 0.0005], max = [0.0195, 0.01, 0.02] }}
+count = 350
+diameter = 0.0018
+material = "m"
+velocity = [0.3, 0.4, -0.5]
+[[insertion]]
+region = {{ min = [0.0005, 0.0105, 0.0005], max = [0.0195, 0.0195, 0.02] }}
+count = 350
+diameter = 0.0018
+material = "m"
+velocity = [-0.3, -0.4, -0.5]
+first = 0.001
+[output]
+dir = "{}"
+"#,
+            out_dir.display()
+        )
+    }
+
+    /// Frequent balancing, a rebalance every 25 steps from step 300 on.
+    fn sets(partitioner: &str) -> Vec<String> {
+        vec![
+            format!("balance.partitioner=\"{partitioner}\""),
+            "balance.scheme=\"frequent\"".into(),
+            "balance.every=2.5e-4".into(),
+            "balance.at=3e-3".into(),
+        ]
+    }
+
+    const PARTITIONERS: [&str; 5] = [
+        "sfc-morton",
+        "sfc-hilbert",
+        "rcb",
+        "metis-kway",
+        "metis-recursive",
+    ];
+
+    /// A job that has not ended by then is hung (each run here takes seconds).
+    const TIMEOUT: Duration = Duration::from_secs(180);
+
+    /// `mpirun -n N dembal ARGS`, waited for with a timeout (killed and failed if hung).
+    fn mpirun(n: usize, args: &[String], env: &[(&str, &str)]) -> Output {
+        let mut cmd = Command::new("mpirun");
+        cmd.args([
+            "--allow-run-as-root",
+            "--oversubscribe",
+            "-n",
+            &n.to_string(),
+        ])
+        .arg(env!("CARGO_BIN_EXE_dembal"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let mut child = cmd
+            .spawn()
+            .expect("mpirun (OpenMPI: apt-get install openmpi-bin libopenmpi-dev)");
+        let t0 = Instant::now();
+        while child.try_wait().expect("wait").is_none() {
+            if t0.elapsed() > TIMEOUT {
+                let _ = child.kill();
+                panic!("mpirun -n {n} {args:?} hung for {TIMEOUT:?}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        child.wait_with_output().expect("output")
+    }
+
+    fn sim_args(scene: &Path, sets: &[String], extra: &[&str]) -> Vec<String> {
+        let mut a = vec![
+            "sim".to_string(),
+            scene.display().to_string(),
+            "--transport".into(),
+            "mpi".into(),
+            "--json".into(),
+            "-q".into(),
+        ];
+        for s in sets {
+            a.push("--set".into());
+            a.push(s.clone());
+        }
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    }
+
+    fn in_process(text: &str, sets: &[String]) -> serde_json::Value {
+        let sc = parse_scene("<bed>", text, sets).unwrap_or_else(|e| panic!("{e}"));
+        let opts = dembal::sim::SimOptions {
+            quiet: true,
+            vtu: Some(false),
+        };
+        let out = dembal::sim::run(&sc, &opts).unwrap_or_else(|e| panic!("{sets:?}: {e}"));
+        // Through JSON text like the MPI side's summary, so both floats parse the same way.
+        let text = serde_json::to_string(&out.summary).expect("json");
+        serde_json::from_str(&text).expect("json")
+    }
+
+    #[test]
+    fn mpi_runs_give_the_in_process_and_one_rank_states() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let text = bed(&dir.path().join("out"));
+        let scene = dir.path().join("bed.toml");
+        std::fs::write(&scene, &text).expect("scene");
+        let one = in_process(&text, &sets("rcb"));
+        let one_digest = one["state_digest"].as_str().expect("digest").to_string();
+        for n in [2usize, 4] {
+            for (k, p) in PARTITIONERS.iter().enumerate() {
+                let s = sets(p);
+                // One run writes VTU frames (rank 0, gathered from every rank).
+                let vtu = n == 2 && k == 0;
+                let out = mpirun(
+                    n,
+                    &sim_args(&scene, &s, if vtu { &["--vtu"] } else { &[] }),
+                    &[],
+                );
+                let stderr = String::from_utf8_lossy(&out.stderr);
+                assert!(out.status.success(), "mpirun -n {n} {p}: {stderr}");
+                let mpi: serde_json::Value =
+                    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+                        panic!("mpirun -n {n} {p}: one JSON summary ({e}): {stderr}")
+                    });
+                let mut s_in = s.clone();
+                s_in.push(format!("balance.ranks={n}"));
+                let inp = in_process(&text, &s_in);
+                let what = format!("R={n} {p}");
+                assert_eq!(mpi["transport"], "mpi", "{what}");
+                assert_eq!(mpi["ranks"], n, "{what}");
+                assert_eq!(
+                    mpi["state_digest"], inp["state_digest"],
+                    "{what}: MPI vs in-process"
+                );
+                assert_eq!(
+                    mpi["state_digest"],
+                    one_digest.as_str(),
+                    "{what}: MPI vs one rank"
+                );
+                for key in [
+                    "particles",
+                    "steps",
+                    "rebuilds",
+                    "lb_count",
+                    "migrated_particles",
+                    "metrics",
+                ] {
+                    assert_eq!(mpi[key], inp[key], "{what}: {key}");
+                }
+                assert_eq!(
+                    mpi["lb_count"], 40,
+                    "{what}: frequent balancing every 25 steps"
+                );
+                assert!(
+                    mpi["migrated_particles"].as_u64() > Some(0),
+                    "{what}: no migration"
+                );
+                assert!(mpi["measured_wall_s"].as_f64() > Some(0.0), "{what}");
+                assert!(mpi["modelled_parallel_s"].as_f64() > Some(0.0), "{what}");
+                if vtu {
+                    let mut frames: Vec<_> = std::fs::read_dir(dir.path().join("out"))
+                        .expect("VTU folder")
+                        .filter_map(|e| e.ok().map(|e| e.path()))
+                        .filter(|p| p.extension().is_some_and(|x| x == "vtu"))
+                        .collect();
+                    frames.sort();
+                    let last =
+                        std::fs::read_to_string(frames.last().expect("a VTU frame")).expect("VTU");
+                    assert!(
+                        last.contains("NumberOfPoints=\"700\""),
+                        "every rank's particles"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn mpi_panic_on_one_rank_aborts_the_job() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let scene = dir.path().join("bed.toml");
+        std::fs::write(&scene, bed(&dir.path().join("out"))).expect("scene");
+        let t0 = Instant::now();
+        let out = mpirun(
+            2,
+            &sim_args(&scene, &sets("rcb"), &[]),
+            &[("DEMBAL_MPI_PANIC_RANK", "1")],
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "the job must fail: {stderr}");
+        assert!(stderr.contains("test panic"), "{stderr}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "aborted, not timed out"
+        );
+    }
+
+    #[test]
+    fn mpi_rank_count_must_be_the_world_size() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let scene = dir.path().join("bed.toml");
+        std::fs::write(&scene, bed(&dir.path().join("out"))).expect("scene");
+        let out = mpirun(
+            2,
+            &sim_args(&scene, &["balance.ranks=3".to_string()], &[]),
+            &[],
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(stderr.contains("world size, 2 here"), "{stderr}");
+    }
+}
