@@ -950,6 +950,7 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         .collect();
     let mut rayleigh = f64::INFINITY;
     let mut hertz = f64::INFINITY;
+    let mut impact_speed = v_expected;
     for &m in &used {
         let mat = &materials[m as usize];
         rayleigh = rayleigh.min(rayleigh_time(
@@ -959,19 +960,25 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
             mat.poisson,
         ));
         let mass = mass_of(m, r_min);
+        // Two particles can close at twice the fastest expected speed (head-on); a particle
+        // meets a wall at that speed at most (wall motion is already in v_expected).
         let partners = used
             .iter()
-            .map(|&o| (o, 0.5 * mass, 0.5 * r_min))
-            .chain(walls.iter().map(|w| (w.material, mass, r_min)));
-        for (o, m_eff, r_eff) in partners {
+            .map(|&o| (o, 0.5 * mass, 0.5 * r_min, 2.0 * v_expected))
+            .chain(walls.iter().map(|w| (w.material, mass, r_min, v_expected)));
+        for (o, m_eff, r_eff, v) in partners {
             let y = table.get(m, o).y_eff;
-            hertz = hertz.min(hertz_duration(m_eff, r_eff, y, v_expected));
+            let t = hertz_duration(m_eff, r_eff, y, v);
+            if t < hertz {
+                hertz = t;
+                impact_speed = v;
+            }
         }
     }
     let limits = StepLimits {
         rayleigh_s: rayleigh,
         hertz_s: hertz,
-        impact_speed: v_expected,
+        impact_speed,
         rayleigh_fraction: StepLimits::RAYLEIGH_FRACTION,
         steps_per_contact: StepLimits::STEPS_PER_CONTACT,
     };
