@@ -1,5 +1,6 @@
 //! The dembal command line. Subcommands: `sim` (run one scene), `run` (an experiment matrix),
-//! `report` (an experiment's tables), `validate` (the physics verification suite). Errors go to
+//! `report` (an experiment's tables), `validate` (the physics verification suite), `slurm`,
+//! `run-one`, `collect` (an experiment as Slurm array jobs). Errors go to
 //! stderr with the exit code set; results go to stdout.
 
 use anyhow::{Context, Result};
@@ -77,6 +78,44 @@ enum Cmd {
         /// The results folder (results/<name>), or the experiment file.
         dir: PathBuf,
     },
+    /// Write Slurm array scripts for an experiment's unfinished runs (see README, Slurm).
+    Slurm {
+        experiment: PathBuf,
+        /// Folder for the scripts, manifests and logs.
+        #[arg(long)]
+        out: PathBuf,
+        /// Override a key of the experiment file (as for `dembal run`).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Results folder (default: the experiment's `output`, else results/<name>).
+        #[arg(long)]
+        output: Option<PathBuf>,
+        /// Slurm partition of every job.
+        #[arg(long)]
+        partition: Option<String>,
+        /// Time limit of every job.
+        #[arg(long, default_value = "01:00:00")]
+        time: String,
+        /// Most tasks per array script (Slurm's MaxArraySize); more runs split into several.
+        #[arg(long, default_value_t = dembal::runner::slurm::DEFAULT_MAX_ARRAY)]
+        max_array: usize,
+        /// At most N tasks of one array at once (`--array=0-K%N`).
+        #[arg(long)]
+        throttle: Option<usize>,
+        /// Run the written submit.sh (needs `sbatch` on PATH); waits for no job.
+        #[arg(long)]
+        submit: bool,
+    },
+    /// Run one line of a Slurm manifest (an array task): its parts, or its failure marker.
+    RunOne {
+        #[arg(long)]
+        manifest: PathBuf,
+        /// The array index (`$SLURM_ARRAY_TASK_ID`).
+        #[arg(long)]
+        index: usize,
+    },
+    /// Merge the part files of a results folder into runs/steps/lb_events.parquet.
+    Collect { dir: PathBuf },
     /// Run the physics verification suite and print its table.
     Validate {
         /// Print the results as JSON instead of a table.
@@ -295,6 +334,137 @@ fn run(cli: Cli) -> Result<()> {
                 dir
             };
             print!("{}", dembal::results::report::report(&dir)?);
+            Ok(())
+        }
+        Cmd::Slurm {
+            experiment,
+            out,
+            set,
+            output,
+            partition,
+            time,
+            max_array,
+            throttle,
+            submit,
+        } => {
+            use dembal::runner::slurm;
+            let mut exp = dembal::runner::load(&experiment, &set)?;
+            if let Some(o) = output {
+                exp.output = o;
+            }
+            let plan = exp.plan()?;
+            let opts = slurm::SlurmOptions {
+                out,
+                partition,
+                time,
+                max_array,
+                throttle,
+                exe: std::env::current_exe().context("finding the dembal executable")?,
+            };
+            let g = slurm::generate(&exp, &plan, &set, &opts)?;
+            println!(
+                "{}: {} runs, {} finished, {} pending -> {} array script(s) in {}",
+                exp.name,
+                g.planned,
+                g.finished,
+                g.pending,
+                g.arrays.len(),
+                opts.out.display()
+            );
+            for a in &g.arrays {
+                println!(
+                    "  {}: {} run(s), balance.ranks = {}",
+                    a.script.display(),
+                    a.runs,
+                    a.ranks
+                );
+            }
+            let Some(script) = g.submit else {
+                println!("nothing to submit");
+                return Ok(());
+            };
+            if !submit {
+                println!("submit with: {}", script.display());
+                return Ok(());
+            }
+            anyhow::ensure!(
+                slurm::which("sbatch").is_some(),
+                "--submit: `sbatch` is not on PATH (run on a Slurm login node, or submit \
+                 {} there later)",
+                script.display()
+            );
+            let st = std::process::Command::new("bash")
+                .arg(&script)
+                .status()
+                .with_context(|| format!("running {}", script.display()))?;
+            anyhow::ensure!(st.success(), "{} failed ({st})", script.display());
+            Ok(())
+        }
+        Cmd::RunOne { manifest, index } => {
+            let e = dembal::runner::slurm::manifest_entry(&manifest, index)?;
+            let mut exp = dembal::runner::load(&e.experiment, &e.sets)?;
+            exp.output = e.results.clone();
+            let plan = exp.plan()?;
+            let spec = plan.runs.iter().find(|r| r.id == e.run_id).with_context(|| {
+                format!(
+                    "run {} of {} index {index} is not in {} any more (the experiment \
+                     changed since `dembal slurm`; generate the scripts again)",
+                    e.run_id,
+                    manifest.display(),
+                    e.experiment.display()
+                )
+            })?;
+            let t = std::time::Instant::now();
+            match dembal::runner::run_planned(&exp, &plan, spec) {
+                Ok(dembal::runner::SingleOutcome::AlreadyFinished) => {
+                    println!("{} [{}]: already finished", spec.id, spec.label());
+                    Ok(())
+                }
+                Ok(dembal::runner::SingleOutcome::Passed) => {
+                    println!(
+                        "{} [{}]: passed in {:.1} s -> {}",
+                        spec.id,
+                        spec.label(),
+                        t.elapsed().as_secs_f64(),
+                        dembal::results::tables::part_dir(&exp.output, &spec.id).display()
+                    );
+                    Ok(())
+                }
+                Err(err) => Err(err.context(format!(
+                    "run {} [{}] failed (recorded in {})",
+                    spec.id,
+                    spec.label(),
+                    exp.output
+                        .join("failed")
+                        .join(format!("{}.json", spec.id))
+                        .display()
+                ))),
+            }
+        }
+        Cmd::Collect { dir } => {
+            let m = dembal::results::tables::merge(&dir)
+                .with_context(|| format!("merging the tables of {}", dir.display()))?;
+            let failed = std::fs::read_dir(dir.join("failed"))
+                .map(|rd| {
+                    rd.flatten()
+                        .filter(|e| {
+                            e.path()
+                                .file_stem()
+                                .and_then(|s| s.to_str())
+                                .is_some_and(|id| {
+                                    !dembal::results::tables::part_finished(&dir, id)
+                                })
+                        })
+                        .count()
+                })
+                .unwrap_or(0);
+            println!(
+                "{}: tables: {} runs, {} steps, {} lb_events rows; {failed} failed run(s) in failed/",
+                dir.display(),
+                m.runs,
+                m.steps,
+                m.lb_events
+            );
             Ok(())
         }
         Cmd::Validate { json } => {

@@ -9,4 +9,5 @@ mod parquet_python;
 mod physics;
 mod runner;
 mod scene_errors;
+mod slurm;
 mod walls;

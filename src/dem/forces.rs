@@ -3,6 +3,7 @@
 //! fixed order is what makes R ranks bit-identical to one.
 
 use super::contact::{hertz_mindlin, ContactInput, Rolling, Tangential};
+use super::integrate::KickCheck;
 use super::material::PairTable;
 use super::neighbour::Contacts;
 use super::particles::{Particles, V3};
@@ -18,6 +19,13 @@ pub struct ForceStats {
 
 /// Computes forces and torques on every owned particle of `p`, with rolling law `R` and
 /// tangential law `T` (both compile-time: a law a scene does not use is not in the loop).
+///
+/// With `kick = Some((gravity, dt/2))` it also applies the step's closing half kick to each
+/// particle as soon as its force is summed, and returns the blow-up check figures: one pass
+/// over the particle arrays instead of two. The arithmetic is exactly that of
+/// `integrate::kick` then `integrate::kick_checked` (same operations, same order), and it is
+/// safe to do in the loop: every pair slot was computed before, and a particle's wall
+/// contacts read only its own, not yet kicked, velocity.
 pub fn compute<R: Rolling, T: Tangential>(
     c: &mut Contacts,
     p: &mut Particles,
@@ -25,7 +33,8 @@ pub fn compute<R: Rolling, T: Tangential>(
     walls: &[Wall],
     frames: &[WallFrame],
     dt: f64,
-) -> ForceStats {
+    kick: Option<(V3, f64)>,
+) -> (ForceStats, Option<KickCheck>) {
     let mut stats = ForceStats {
         pairs_checked: c.pairs.len() as u64,
         ..Default::default()
@@ -92,6 +101,10 @@ pub fn compute<R: Rolling, T: Tangential>(
         }
     }
 
+    // Blow-up check figures of the fused kick (four max lanes, as in integrate::kick_checked).
+    let mut vmax = [0.0f64; 4];
+    let mut bad = false;
+    let (mut ke, mut mass) = (0.0f64, 0.0f64);
     for i in 0..p.n_owned {
         let mut f = V3::zeros();
         let mut t = V3::zeros();
@@ -156,6 +169,24 @@ pub fn compute<R: Rolling, T: Tangential>(
         }
         p.force[i] = f;
         p.torque[i] = t;
+        if let Some((gravity, half_dt)) = kick {
+            let v = p.vel[i] + (f * p.inv_mass[i] + gravity) * half_dt;
+            p.vel[i] = v;
+            let w = p.omega[i] + t * (p.inv_inertia[i] * half_dt);
+            p.omega[i] = w;
+            let (v2, w2) = (v.norm_squared(), w.norm_squared() * ri * ri);
+            let s2 = v2 + w2;
+            bad |= s2.is_nan();
+            let l = i & 3;
+            vmax[l] = if s2 > vmax[l] { s2 } else { vmax[l] };
+            ke += mi * (v2 + 0.4 * w2);
+            mass += mi;
+        }
     }
-    stats
+    let check = kick.map(|_| KickCheck {
+        vmax2: if bad { f64::NAN } else { vmax[0].max(vmax[1]).max(vmax[2].max(vmax[3])) },
+        kinetic: 0.5 * ke,
+        mass,
+    });
+    (stats, check)
 }

@@ -14,7 +14,7 @@ use super::contact::{
     Tangential, ViscousRolling,
 };
 use super::forces::{self, ForceStats};
-use super::integrate;
+use super::integrate::{self, KickCheck};
 use super::material::{PairTable, RollingLaw, TangentialModel};
 use super::neighbour::{BuildStats, CellGrid, Contacts, HistoryRows};
 use super::particles::{ParticleState, Particles, V3};
@@ -215,13 +215,34 @@ impl Store {
 
     /// The force stage, compiled for the scene's tangential law and (uniform) rolling law.
     pub fn forces(&mut self, phys: &Physics, frames: &[WallFrame]) -> ForceStats {
+        self.forces_impl(phys, frames, None).0
+    }
+
+    /// Forces and the closing half kick in one pass (see `forces::compute`); returns the
+    /// figures of the blow-up check as `integrate::kick_checked` would.
+    pub fn forces_kick(&mut self, phys: &Physics, frames: &[WallFrame]) -> (ForceStats, KickCheck) {
+        let (st, k) = self.forces_impl(phys, frames, Some((phys.gravity, 0.5 * phys.dt)));
+        (st, k.expect("kick requested"))
+    }
+
+    fn forces_impl(
+        &mut self,
+        phys: &Physics,
+        frames: &[WallFrame],
+        kick: Option<(V3, f64)>,
+    ) -> (ForceStats, Option<KickCheck>) {
         match phys.table.tangential() {
-            TangentialModel::History => self.forces_with::<HistoryTangential>(phys, frames),
-            TangentialModel::None => self.forces_with::<NoTangential>(phys, frames),
+            TangentialModel::History => self.forces_with::<HistoryTangential>(phys, frames, kick),
+            TangentialModel::None => self.forces_with::<NoTangential>(phys, frames, kick),
         }
     }
 
-    fn forces_with<T: Tangential>(&mut self, phys: &Physics, frames: &[WallFrame]) -> ForceStats {
+    fn forces_with<T: Tangential>(
+        &mut self,
+        phys: &Physics,
+        frames: &[WallFrame],
+        kick: Option<(V3, f64)>,
+    ) -> (ForceStats, Option<KickCheck>) {
         let (c, p, t, w, dt) = (
             &mut self.contacts,
             &mut self.p,
@@ -230,15 +251,17 @@ impl Store {
             phys.dt,
         );
         match t.uniform_law() {
-            Some(RollingLaw::None) => forces::compute::<NoRolling, T>(c, p, t, w, frames, dt),
+            Some(RollingLaw::None) => forces::compute::<NoRolling, T>(c, p, t, w, frames, dt, kick),
             Some(RollingLaw::Constant) => {
-                forces::compute::<ConstantRolling, T>(c, p, t, w, frames, dt)
+                forces::compute::<ConstantRolling, T>(c, p, t, w, frames, dt, kick)
             }
             Some(RollingLaw::Viscous) => {
-                forces::compute::<ViscousRolling, T>(c, p, t, w, frames, dt)
+                forces::compute::<ViscousRolling, T>(c, p, t, w, frames, dt, kick)
             }
-            Some(RollingLaw::Epsd) => forces::compute::<EpsdRolling, T>(c, p, t, w, frames, dt),
-            None => forces::compute::<DynRolling, T>(c, p, t, w, frames, dt),
+            Some(RollingLaw::Epsd) => {
+                forces::compute::<EpsdRolling, T>(c, p, t, w, frames, dt, kick)
+            }
+            None => forces::compute::<DynRolling, T>(c, p, t, w, frames, dt, kick),
         }
     }
 
@@ -414,8 +437,9 @@ impl DemSystem {
             info.build = self.rebuild(hist);
             info.rebuilt = true;
         }
-        info.forces = self.store.forces(&self.phys, &self.frames);
-        let vmax2 = self.store.kick(&self.phys);
+        let (forces, k) = self.store.forces_kick(&self.phys, &self.frames);
+        info.forces = forces;
+        let vmax2 = if k.kinetic > self.phys.energy_per_mass * k.mass { f64::INFINITY } else { k.vmax2 };
         let limit = self.phys.max_speed;
         if vmax2.is_nan() || vmax2 > limit * limit {
             return Err(self.store.trouble(

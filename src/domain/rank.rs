@@ -7,7 +7,6 @@ use super::transport::Envelope;
 use super::wire::{Reader, Writer};
 use super::Decomposition;
 use crate::dem::forces::ForceStats;
-use crate::dem::integrate;
 use crate::dem::neighbour::{BuildStats, CellGrid, HistoryRows, ParticleHistory};
 use crate::dem::walls::WallFrame;
 use crate::dem::V3;
@@ -319,12 +318,14 @@ impl Rank {
     /// energy bound is checked on the sums over all ranks, not per store, so whether a run
     /// fails cannot depend on the decomposition.
     pub(super) fn forces_kick(&mut self, phys: &Physics, frames: &[WallFrame], kick: bool) {
-        self.forces = self.store.forces(phys, frames);
         if kick {
-            let k = integrate::kick_checked(&mut self.store.p, phys.gravity, 0.5 * phys.dt);
+            let (forces, k) = self.store.forces_kick(phys, frames);
+            self.forces = forces;
             self.vmax2 = k.vmax2;
             self.kinetic = k.kinetic;
             self.mass = k.mass;
+        } else {
+            self.forces = self.store.forces(phys, frames);
         }
     }
 

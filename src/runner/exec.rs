@@ -158,6 +158,36 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
     Ok(outcome)
 }
 
+/// What [`run_planned`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SingleOutcome {
+    /// Its runs part was there already: nothing was run.
+    AlreadyFinished,
+    Passed,
+}
+
+/// Runs one planned run on its own (`dembal run-one`, a Slurm array task): the same
+/// execution and part files as [`execute`], but without the folder lock and the folder-wide
+/// cleanup, since many tasks share the results folder at once; only this run's unfinished
+/// part folder is removed before it is redone. A failure is recorded in `failed/<id>.json`
+/// and returned as the error. Nothing is merged (`dembal collect` does that).
+pub fn run_planned(exp: &Experiment, plan: &Plan, spec: &RunSpec) -> anyhow::Result<SingleOutcome> {
+    let dir = exp.output.as_path();
+    if tables::part_finished(dir, &spec.id) {
+        return Ok(SingleOutcome::AlreadyFinished);
+    }
+    std::fs::create_dir_all(dir.join("parts"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(dir.join("failed"))?;
+    let pd = tables::part_dir(dir, &spec.id);
+    if pd.exists() {
+        std::fs::remove_dir_all(&pd).with_context(|| format!("removing {}", pd.display()))?;
+    }
+    let prov = Provenance::gather();
+    run_one(exp, plan, spec, &prov, 1)?;
+    Ok(SingleOutcome::Passed)
+}
+
 /// An exclusive advisory lock on `<dir>/.lock`, held while the value lives: a second
 /// `dembal run` on the same folder would remove this one's unfinished parts as stale.
 fn lock(dir: &Path) -> anyhow::Result<std::fs::File> {

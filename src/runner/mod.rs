@@ -6,9 +6,10 @@
 pub mod exec;
 pub mod identity;
 pub mod progress;
+pub mod slurm;
 pub mod spec;
 
-pub use exec::{execute, ExecOptions, ExecOutcome};
+pub use exec::{execute, run_planned, ExecOptions, ExecOutcome, SingleOutcome};
 pub use spec::{load, Experiment, Plan, RunSpec};
 
 use std::fmt::Write as _;
