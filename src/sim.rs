@@ -54,6 +54,8 @@ pub struct StepRecord {
     /// Modelled parallel time so far (see `RunSummary::modelled_parallel_s`).
     pub modelled_s: f64,
     pub lb_count: usize,
+    /// Particles removed so far for leaving the scene.
+    pub removed_particles: u64,
 }
 
 /// The run summary printed by `dembal sim --json`.
@@ -97,6 +99,8 @@ pub struct RunSummary {
     pub ghosts_mean: f64,
     /// Particles moved between ranks by balancing events.
     pub migrated_particles: u64,
+    /// Particles removed for leaving the scene (outside the domain box grown by one cutoff).
+    pub removed_particles: u64,
     /// The three parts of `lb_time_s`, summed over events.
     pub lb_partition_s: f64,
     pub lb_migration_s: f64,
@@ -605,6 +609,7 @@ impl<'a, T: Transport> Simulation<'a, T> {
             ghosts,
             modelled_s: self.modelled_s(),
             lb_count: self.lb_events.len(),
+            removed_particles: self.dom.removed(),
         }
     }
 
@@ -685,6 +690,7 @@ impl<'a, T: Transport> Simulation<'a, T> {
             imbalance_max: self.imbalance_max,
             ghosts_mean: self.ghosts_sum / steps.max(1) as f64,
             migrated_particles: self.migrated_lb,
+            removed_particles: self.dom.removed(),
             lb_partition_s: self
                 .lb_events
                 .iter()

@@ -746,3 +746,30 @@ fn case_presets_are_valid_scenes() {
         assert!(!sc.phys.walls.is_empty(), "{name}");
     }
 }
+
+#[test]
+fn a_particle_leaving_a_decomposed_run_is_removed_and_counted() {
+    // Two ranks; one of three particles falls past the floor's edge out of the domain: the run
+    // finishes with two particles and reports one removed.
+    let parts = particle(V3::new(0.0, 0.0, 0.002), V3::zeros(), V3::zeros())
+        + &particle(V3::new(0.01, 0.0, 0.002), V3::zeros(), V3::zeros())
+        + &particle(V3::new(0.08, 0.0, 0.01), V3::zeros(), V3::zeros());
+    let text = scene_text(RECT_FLOOR, &parts, 5e-6, -G, 0.5, 0.3)
+        .replace("end_time = 1.0", "end_time = 0.3")
+        + "[balance]\nranks = 2\n";
+    let path = std::env::temp_dir().join(format!("dembal-fall-{}.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dembal"))
+        .args(["sim", path.to_str().unwrap(), "--json", "-q"])
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["particles"], 2);
+    assert_eq!(v["removed_particles"], 1);
+}

@@ -154,6 +154,8 @@ pub struct Domain<T: Transport = InProcess> {
     lb_pending: bool,
     threads: usize,
     n_total: usize,
+    /// Particles removed so far over all ranks (`n_total` counts every particle inserted).
+    removed: u64,
     /// The clock of the per-rank work figures: thread CPU time for virtual ranks (they share
     /// cores and threads), a wall clock when the transport says each rank owns a process.
     clock: fn() -> f64,
@@ -232,6 +234,7 @@ impl<T: Transport> Domain<T> {
             lb_pending: false,
             threads: threads.max(1),
             n_total: 0,
+            removed: 0,
             clock,
         }
     }
@@ -244,7 +247,12 @@ impl<T: Transport> Domain<T> {
 
     /// Particles over all ranks.
     pub fn n_particles(&self) -> usize {
-        self.n_total
+        self.n_total - self.removed as usize
+    }
+
+    /// Particles removed for leaving the scene (`Physics::removal_box`), over all ranks.
+    pub fn removed(&self) -> u64 {
+        self.removed
     }
 
     /// Adds particles (insertion is global: every rank sees the same list and keeps those in
@@ -496,9 +504,14 @@ impl<T: Transport> Domain<T> {
         let lb = self.lb_pending;
         let clock = self.clock;
         let decomp = &self.decomp;
+        let removal = self.phys.removal_box();
         par(&mut self.ranks, self.threads, |r| {
             let (_, t) = cpu(clock, || {
                 r.outbox.clear();
+                // Particles that left the scene (out of the silo, through a gap) are dropped
+                // with their history before anything is migrated or binned.
+                r.detach();
+                r.remove_outside(removal);
                 r.pack_migrants(decomp);
             });
             if lb {
@@ -524,6 +537,8 @@ impl<T: Transport> Domain<T> {
         self.rebuilds += 1;
         self.wall_travel = 0.0;
         self.dirty = false;
+        let removed: Vec<f64> = self.ranks.iter().map(|r| r.removed as f64).collect();
+        self.removed = self.transport.sum(&removed) as u64;
         if self.distributed() {
             // (Exact: particle counts are far below 2^53.)
             let m: Vec<f64> = self.ranks.iter().map(|r| r.migrated as f64).collect();

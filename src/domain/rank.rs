@@ -57,6 +57,8 @@ pub struct Rank {
     pub(super) mass: f64,
     /// Particles this rank sent away at the last migration.
     pub(super) migrated: u64,
+    /// Particles this rank removed for leaving the scene, over the run.
+    pub(super) removed: u64,
     pub(super) forces: ForceStats,
     pub(super) build: BuildStats,
     /// Particle counts per background cell, encoded for the allgather.
@@ -180,6 +182,17 @@ impl Rank {
         }
         self.store.p.remove_owned(&remove);
         self.pending = Some(hist.permute(&keep));
+    }
+
+    /// Drops the owned particles outside `bounds` (they left the scene) with their history;
+    /// at a rebuild, before migration, so nothing outside the grid is ever sent or binned.
+    pub(super) fn remove_outside(&mut self, bounds: (crate::dem::V3, crate::dem::V3)) {
+        let Some(hist) = self.pending.take() else {
+            return;
+        };
+        let (hist, gone) = self.store.remove_outside(bounds, hist);
+        self.removed += gone.len() as u64;
+        self.pending = Some(hist);
     }
 
     /// Adopts the particles sent here and reorders the owned particles by neighbour cell.
