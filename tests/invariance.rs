@@ -15,7 +15,9 @@ use dembal::sim::Simulation;
 /// 100 m/s^2 and low restitution so the bed forms within the test's 2000 steps (coordination
 /// number about 2.3 at step 1200 and 3 at step 2000), while particles cross subdomain
 /// boundaries all along.
-fn bed(extra: &str) -> String {
+/// The contact-rich bed both the invariance and the MPI tests run (two insertion batches
+/// thrown towards each other, settling under raised gravity).
+pub(crate) fn bed(extra: &str) -> String {
     format!(
         r#"
 name = "bed"

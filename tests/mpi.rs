@@ -29,46 +29,8 @@ mod with_mpi {
     /// The invariance tests' bed (700 particles thrown at each other and at the floor), for
     /// 1000 steps: particles cross subdomain boundaries all along.
     fn bed(out_dir: &Path) -> String {
-        format!(
-            r#"
-name = "bed"
-dt = 1e-5
-end_time = 0.01
-seed = 11
-gravity = [0.0, 0.0, -100.0]
-[domain]
-min = [0.0, 0.0, 0.0]
-max = [0.02, 0.02, 0.03]
-[materials.m]
-density = 1000.0
-youngs_modulus = 1.0e6
-poisson = 0.3
-restitution = 0.2
-friction = 0.4
-rolling_friction = 0.1
-[[walls]]
-type = "box"
-min = [0.0, 0.0, 0.0]
-max = [0.02, 0.02, 0.03]
-material = "m"
-[[insertion]]
-region = {{ min = [0.0005, 0.0005, 0.0005], max = [0.0195, 0.01, 0.02] }}
-count = 350
-diameter = 0.0018
-material = "m"
-velocity = [0.3, 0.4, -0.5]
-[[insertion]]
-region = {{ min = [0.0005, 0.0105, 0.0005], max = [0.0195, 0.0195, 0.02] }}
-count = 350
-diameter = 0.0018
-material = "m"
-velocity = [-0.3, -0.4, -0.5]
-first = 0.001
-[output]
-dir = "{}"
-"#,
-            out_dir.display()
-        )
+        crate::invariance::bed(&format!("[output]\ndir = \"{}\"", out_dir.display()))
+            .replace("end_time = 0.02", "end_time = 0.01")
     }
 
     /// Frequent balancing, a rebalance every 25 steps from step 300 on.
