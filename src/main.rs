@@ -405,15 +405,19 @@ fn run(cli: Cli) -> Result<()> {
             let mut exp = dembal::runner::load(&e.experiment, &e.sets)?;
             exp.output = e.results.clone();
             let plan = exp.plan()?;
-            let spec = plan.runs.iter().find(|r| r.id == e.run_id).with_context(|| {
-                format!(
-                    "run {} of {} index {index} is not in {} any more (the experiment \
+            let spec = plan
+                .runs
+                .iter()
+                .find(|r| r.id == e.run_id)
+                .with_context(|| {
+                    format!(
+                        "run {} of {} index {index} is not in {} any more (the experiment \
                      changed since `dembal slurm`; generate the scripts again)",
-                    e.run_id,
-                    manifest.display(),
-                    e.experiment.display()
-                )
-            })?;
+                        e.run_id,
+                        manifest.display(),
+                        e.experiment.display()
+                    )
+                })?;
             let t = std::time::Instant::now();
             match dembal::runner::run_planned(&exp, &plan, spec) {
                 Ok(dembal::runner::SingleOutcome::AlreadyFinished) => {
@@ -451,9 +455,7 @@ fn run(cli: Cli) -> Result<()> {
                             e.path()
                                 .file_stem()
                                 .and_then(|s| s.to_str())
-                                .is_some_and(|id| {
-                                    !dembal::results::tables::part_finished(&dir, id)
-                                })
+                                .is_some_and(|id| !dembal::results::tables::part_finished(&dir, id))
                         })
                         .count()
                 })

@@ -191,6 +191,63 @@ mod with_mpi {
         }
     }
 
+    /// The drum (rotating cylinder and caps) across processes: 600 particles fall into the
+    /// turning drum and are dragged by its wall, with frequent rebalancing; MPI with 2 and 4
+    /// processes must give the in-process and the one-rank states.
+    #[test]
+    fn mpi_drum_gives_the_in_process_and_one_rank_states() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let scene_path = Path::new("experiments/scenes/drum-small.toml");
+        let text = std::fs::read_to_string(scene_path).expect("drum-small preset");
+        let scene = dir.path().join("drum.toml");
+        std::fs::write(&scene, &text).expect("scene");
+        let mut base: Vec<String> = [
+            "end_time=0.25",
+            "insertion.0.count=600",
+            "insertion.0.per_batch=600",
+            "balance.scheme=\"frequent\"",
+            "balance.every=0.005",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        base.push(format!(
+            "output.dir=\"{}\"",
+            dir.path().join("out").display()
+        ));
+        let mut one_sets = base.clone();
+        one_sets.push("balance.ranks=1".into());
+        let one = in_process(&text, &one_sets);
+        let contacts = one["metrics"]["contacts"].as_f64().unwrap_or(0.0);
+        assert!(
+            contacts > 100.0,
+            "the bed must touch the drum: {contacts} contacts"
+        );
+        for n in [2usize, 4] {
+            for p in PARTITIONERS {
+                let mut s = base.clone();
+                s.push(format!("balance.partitioner=\"{p}\""));
+                s.push(format!("balance.ranks={n}"));
+                let out = mpirun(n, &sim_args(&scene, &s, &[]), &[]);
+                let stderr = String::from_utf8_lossy(&out.stderr);
+                assert!(out.status.success(), "drum mpirun -n {n} {p}: {stderr}");
+                let mpi: serde_json::Value = serde_json::from_slice(&out.stdout)
+                    .unwrap_or_else(|e| panic!("drum mpirun -n {n} {p}: ({e}): {stderr}"));
+                let inp = in_process(&text, &s);
+                let what = format!("drum R={n} {p}");
+                assert_eq!(
+                    mpi["state_digest"], inp["state_digest"],
+                    "{what}: MPI vs in-process"
+                );
+                assert_eq!(
+                    mpi["state_digest"], one["state_digest"],
+                    "{what}: MPI vs one rank"
+                );
+                assert!(mpi["lb_count"].as_u64() > Some(10), "{what}: rebalanced");
+            }
+        }
+    }
+
     #[test]
     fn mpi_panic_on_one_rank_aborts_the_job() {
         let dir = tempfile::tempdir().expect("tempdir");

@@ -184,7 +184,11 @@ pub fn compute<R: Rolling, T: Tangential>(
         }
     }
     let check = kick.map(|_| KickCheck {
-        vmax2: if bad { f64::NAN } else { vmax[0].max(vmax[1]).max(vmax[2].max(vmax[3])) },
+        vmax2: if bad {
+            f64::NAN
+        } else {
+            vmax[0].max(vmax[1]).max(vmax[2].max(vmax[3]))
+        },
         kinetic: 0.5 * ke,
         mass,
     });

@@ -439,7 +439,11 @@ impl DemSystem {
         }
         let (forces, k) = self.store.forces_kick(&self.phys, &self.frames);
         info.forces = forces;
-        let vmax2 = if k.kinetic > self.phys.energy_per_mass * k.mass { f64::INFINITY } else { k.vmax2 };
+        let vmax2 = if k.kinetic > self.phys.energy_per_mass * k.mass {
+            f64::INFINITY
+        } else {
+            k.vmax2
+        };
         let limit = self.phys.max_speed;
         if vmax2.is_nan() || vmax2 > limit * limit {
             return Err(self.store.trouble(
