@@ -249,13 +249,12 @@ impl Contacts {
         self.flags.clear();
         self.row_start.push(0);
         let [dx, dy, dz] = grid.dims;
-        for i in 0..n_owned {
+        for (i, g) in global.iter().enumerate().take(n_owned) {
             let xi = p.pos[i];
             let ri = p.radius[i];
             let idi = p.id[i];
             // The same cell the particle was binned in (not recomputed from the local origin,
             // whose rounding could differ at a cell face).
-            let g = global[i];
             let c = [g[0] - lo[0], g[1] - lo[1], g[2] - lo[2]];
             self.row_scratch.clear();
             for z in c[2].saturating_sub(1)..=(c[2] + 1).min(dz - 1) {
