@@ -23,7 +23,7 @@ pub struct ForceStats {
 /// With `kick = Some((gravity, dt/2))` it also applies the step's closing half kick to each
 /// particle as soon as its force is summed, and returns the blow-up check figures: one pass
 /// over the particle arrays instead of two. The arithmetic is exactly that of
-/// `integrate::kick` then `integrate::kick_checked` (same operations, same order), and it is
+/// a separate half kick followed by a check pass (same operations, same order), and it is
 /// safe to do in the loop: every pair slot was computed before, and a particle's wall
 /// contacts read only its own, not yet kicked, velocity.
 pub fn compute<R: Rolling, T: Tangential>(
@@ -101,7 +101,7 @@ pub fn compute<R: Rolling, T: Tangential>(
         }
     }
 
-    // Blow-up check figures of the fused kick (four max lanes, as in integrate::kick_checked).
+    // Blow-up check figures of the fused kick (four independent max lanes).
     let mut vmax = [0.0f64; 4];
     let mut bad = false;
     let (mut ke, mut mass) = (0.0f64, 0.0f64);

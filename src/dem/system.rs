@@ -129,27 +129,10 @@ pub struct Store {
 }
 
 impl Store {
-    /// First half kick of a step (no check needed: the state was checked a step ago).
-    pub fn half_kick(&mut self, phys: &Physics) {
-        integrate::kick(&mut self.p, phys.gravity, 0.5 * phys.dt)
-    }
-    /// Second half kick; returns the value the blow-up check compares with `max_speed^2`: the
-    /// largest squared speed, NaN if any state is NaN, or +inf when the store's kinetic energy
-    /// is over its bound (`trouble` then tells which).
-    pub fn kick(&mut self, phys: &Physics) -> f64 {
-        let k = integrate::kick_checked(&mut self.p, phys.gravity, 0.5 * phys.dt);
-        if k.kinetic > phys.energy_per_mass * k.mass {
-            f64::INFINITY
-        } else {
-            k.vmax2
-        }
-    }
-    /// `half_kick` then `drift`, fused into one pass over the arrays.
+    /// The opening half kick and the drift, in one pass over the arrays; returns the largest
+    /// squared displacement since the last build.
     pub fn kick_drift(&mut self, phys: &Physics) -> f64 {
         integrate::kick_drift(&mut self.p, phys.gravity, 0.5 * phys.dt, phys.dt)
-    }
-    pub fn drift(&mut self, phys: &Physics) -> f64 {
-        integrate::drift(&mut self.p, phys.dt)
     }
 
     /// Reorders owned particles by neighbour cell (stable, so the order is a pure function of
@@ -219,7 +202,7 @@ impl Store {
     }
 
     /// Forces and the closing half kick in one pass (see `forces::compute`); returns the
-    /// figures of the blow-up check as `integrate::kick_checked` would.
+    /// figures of the blow-up check (`integrate::KickCheck`).
     pub fn forces_kick(&mut self, phys: &Physics, frames: &[WallFrame]) -> (ForceStats, KickCheck) {
         let (st, k) = self.forces_impl(phys, frames, Some((phys.gravity, 0.5 * phys.dt)));
         (st, k.expect("kick requested"))
