@@ -23,6 +23,7 @@ fn main() {
         &SimOptions {
             quiet: true,
             vtu: Some(false),
+            ..Default::default()
         },
     )
     .unwrap_or_else(|e| panic!("{e}"));

@@ -45,6 +45,10 @@ enum Cmd {
         /// Write VTU frames (overrides output.vtu).
         #[arg(long)]
         vtu: bool,
+        /// Draw the particles coloured by owning rank at this simulated time (s), as
+        /// `<output.dir>/<scene>_ranks_<t>s.png`; repeatable.
+        #[arg(long = "picture-at", value_name = "SECONDS")]
+        picture_at: Vec<f64>,
         /// How ranks talk: virtual ranks in this process, or MPI processes.
         #[arg(long, value_enum, default_value_t = TransportKind::InProcess)]
         transport: TransportKind,
@@ -201,6 +205,7 @@ fn sim_mpi(scene: &Path, set: &[String], opts: &dembal::sim::SimOptions, json: b
     let opts = dembal::sim::SimOptions {
         quiet: opts.quiet || rank != 0,
         vtu: opts.vtu,
+        rank_pictures: opts.rank_pictures.clone(),
     };
     match dembal::sim::run_with(&sc, &opts, session.transport(), 1) {
         Ok(out) => {
@@ -262,11 +267,13 @@ fn run(cli: Cli) -> Result<()> {
             json,
             quiet,
             vtu,
+            picture_at,
             transport,
         } => {
             let opts = dembal::sim::SimOptions {
                 quiet,
                 vtu: vtu.then_some(true),
+                rank_pictures: picture_at,
             };
             if transport == TransportKind::Mpi {
                 return sim_mpi(&scene, &set, &opts, json);

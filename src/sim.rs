@@ -56,6 +56,10 @@ pub struct StepRecord {
     pub lb_count: usize,
     /// Particles removed so far for leaving the scene.
     pub removed_particles: u64,
+    /// The case's own figures at this step (`cases::case_metrics`: silo discharged mass,
+    /// drum repose angle and flowing layer, V-blender Lacey index, packing bed figures),
+    /// from every particle in id order, so they do not depend on the decomposition.
+    pub metrics: Metrics,
 }
 
 /// The run summary printed by `dembal sim --json`.
@@ -302,6 +306,9 @@ pub struct SimOptions {
     pub quiet: bool,
     /// Overrides the scene's `output.vtu`.
     pub vtu: Option<bool>,
+    /// Simulated times at which to draw the particles coloured by owning rank (PNG in
+    /// `output.dir`, `<scene>_ranks_<time>s.png`), like the paper's figures 7, 9 and 11.
+    pub rank_pictures: Vec<f64>,
 }
 
 pub struct SimOutcome {
@@ -590,6 +597,7 @@ impl<'a, T: Transport> Simulation<'a, T> {
             .map(|r| r.store.p.n_ghost() as f64)
             .collect();
         let ghosts = self.dom.transport.sum(&ghosts) as usize;
+        let metrics = self.case_metrics();
         StepRecord {
             step: self.dom.step,
             time: self.dom.time,
@@ -610,7 +618,27 @@ impl<'a, T: Transport> Simulation<'a, T> {
             modelled_s: self.modelled_s(),
             lb_count: self.lb_events.len(),
             removed_particles: self.dom.removed(),
+            metrics,
         }
+    }
+
+    /// The case's figures of the current state (collective under MPI).
+    fn case_metrics(&mut self) -> Metrics {
+        if self.scene.case == crate::config::scene::CaseKind::Generic {
+            return Metrics::new();
+        }
+        let mut p = crate::dem::Particles::default();
+        for s in self.dom.all_states() {
+            p.push_owned(&s);
+        }
+        let phys = &self.scene.phys;
+        cases::case_metrics(
+            self.scene.case,
+            &p,
+            &phys.walls,
+            phys.bounds,
+            self.dom.removed_mass(),
+        )
     }
 
     /// Hash of every particle's state (see `state_digest`); collective under MPI.
@@ -634,12 +662,21 @@ impl<'a, T: Transport> Simulation<'a, T> {
         let hist = store.sort_owned(&ngrid, HistoryRows::empty(n));
         let frames = phys.frames(self.dom.time);
         store.build(phys, &ngrid, &frames, &hist);
-        cases::metrics(self.scene.case, &store, &phys.walls, &frames, phys.bounds)
+        cases::metrics(
+            self.scene.case,
+            &store,
+            &phys.walls,
+            &frames,
+            phys.bounds,
+            self.dom.removed_mass(),
+        )
     }
 
     /// The run summary; `loop_wall` is this process's wall time of the step loop. Collective
     /// under MPI (every process gets the same figures but its own `wall_s`).
-    pub fn summary(&mut self, wall: f64, loop_wall: f64) -> RunSummary {
+    /// `records` is the run's time series: figures of the whole run (a silo's steady flow
+    /// rate, a drum's steady-state angle) come from its samples.
+    pub fn summary(&mut self, wall: f64, loop_wall: f64, records: &[StepRecord]) -> RunSummary {
         let scene = self.scene;
         let n = self.dom.n_particles();
         let steps = self.dom.step;
@@ -658,7 +695,9 @@ impl<'a, T: Transport> Simulation<'a, T> {
         let comm_wait_max_s = self.dom.transport.max(&wait);
         let comm_wait_mean_s = self.dom.transport.sum(&wait) / self.balancer.ranks as f64;
         let state_digest = self.digest();
-        let metrics = self.metrics();
+        let mut metrics = self.metrics();
+        let series: Vec<(f64, &Metrics)> = records.iter().map(|r| (r.time, &r.metrics)).collect();
+        metrics.extend(cases::series_summary(scene.case, &series, scene.end_time));
         let mpi = self.dom.transport.wall_clocks();
         RunSummary {
             scene: scene.name.clone(),
@@ -718,6 +757,47 @@ impl<'a, T: Transport> Simulation<'a, T> {
     /// decomposition: a .vti ImageData file with CellData "rank", "weight" and "particles",
     /// for ParaView's subdomain pictures. Collective under MPI (the states are gathered); only
     /// the process holding the series (rank 0) writes.
+    /// Draws every particle coloured by its owning rank, projected along the domain's
+    /// shortest extent (the drum's axis, the silo's thickness, the V-blender's depth).
+    /// Collective under MPI; only `root` draws.
+    fn rank_picture(&mut self, path: &Path, root: bool) -> std::io::Result<()> {
+        let per_rank = self.dom.gather_rank_states();
+        if !root {
+            return Ok(());
+        }
+        let (lo, hi) = self.scene.phys.bounds;
+        let ext = hi - lo;
+        let drop = (0..3)
+            .min_by(|&a, &b| ext[a].total_cmp(&ext[b]))
+            .unwrap_or(1);
+        let (a, b) = match drop {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        };
+        let names = ["x (m)", "y (m)", "z (m)"];
+        let (mut x, mut y, mut rank) = (Vec::new(), Vec::new(), Vec::new());
+        for (r, states) in per_rank.iter().enumerate() {
+            for st in states {
+                x.push(st.pos[a]);
+                y.push(st.pos[b]);
+                rank.push(r as u32);
+            }
+        }
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        let title = format!(
+            "{}: particles by owning rank at t = {:.3} s ({} ranks, {})",
+            self.scene.name,
+            self.dom.time,
+            self.balancer.ranks,
+            self.balancer.partitioner_name()
+        );
+        crate::results::plots::particles_by_rank(path, &title, &x, &y, &rank, names[a], names[b])
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    }
+
     fn write_frame(
         &mut self,
         vtu: Option<&mut VtuSeries>,
@@ -858,6 +938,8 @@ pub fn run_with<T: Transport>(
     });
     let mut progress = Progress::new(&scene.name, total, opts.quiet || !root);
     let mut records = Vec::new();
+    let mut pictures = opts.rank_pictures.clone();
+    pictures.sort_by(f64::total_cmp);
     let loop_start = Instant::now();
     for step in 1..=total {
         sim.step()?;
@@ -869,11 +951,19 @@ pub fn run_with<T: Transport>(
             sim.write_frame(vtu.as_mut(), grid_series.as_mut())
                 .map_err(SimError::Io)?;
         }
+        while pictures
+            .first()
+            .is_some_and(|&t| sim.dom.time >= t - 0.5 * dt)
+        {
+            let t = pictures.remove(0);
+            let path = Path::new(&scene.output.dir).join(format!("{}_ranks_{t}s.png", scene.name));
+            sim.rank_picture(&path, root).map_err(SimError::Io)?;
+        }
     }
     progress.finish();
     let loop_wall = loop_start.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
-    let summary = sim.summary(wall, loop_wall);
+    let summary = sim.summary(wall, loop_wall, &records);
     Ok(SimOutcome {
         summary,
         steps: records,

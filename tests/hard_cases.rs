@@ -865,3 +865,68 @@ fn tangential_none_makes_frictionless_contacts() {
         "{err}"
     );
 }
+
+/// A sphere thrown at 2 m/s onto a floor of Y = 1 kPa (a thousandth of the softest preset's
+/// stiffness divided again by a thousand): Hertz says it would sink several diameters, i.e.
+/// fall through. It must stop the run as a penetration (overlap over half the diameter) naming
+/// the particle and the wall, in the engine and through the domain on two ranks, and never
+/// come out as a result with the particle silently gone from the scene.
+#[test]
+fn a_particle_falling_through_a_too_soft_wall_is_caught() {
+    let text = header(1e-6, 0.02, -9.81, [-0.01, -0.01, -0.01], [0.01, 0.01, 0.02])
+        + &material("soft", 2500.0, 1e3, 0.5, 0.3)
+        + &particle([0.0, 0.0, 0.0015], [0.0, 0.0, -2.0], R, "soft")
+        + &particle([0.005, 0.005, 0.01], [0.0; 3], R, "soft")
+        + "[[walls]]\ntype = \"plane\"\nname = \"floor\"\npoint = [0.0, 0.0, 0.0]\n\
+           normal = [0.0, 0.0, 1.0]\nmaterial = \"soft\"\n";
+    let sc = parse(&text, &[]);
+    let d_hertz = hertz_max_overlap(sc.particles[0].mass, R, y_eff_wall(&sc), 2.0);
+    assert!(
+        d_hertz > 2.0 * R,
+        "the test needs a wall too soft to hold: {d_hertz}"
+    );
+    let mut sys = system(&sc);
+    let err = loop {
+        match sys.step() {
+            Ok(_) => assert!(sys.step < 20_000, "never caught"),
+            Err(e) => break e,
+        }
+    };
+    println!("soft wall: {err}");
+    match &err.kind {
+        TroubleKind::Penetration {
+            overlap_over_d,
+            with,
+        } => {
+            assert!(*overlap_over_d > 0.5 && *overlap_over_d < 0.6, "{err}");
+            assert!(with.contains("floor"), "{err}");
+        }
+        other => panic!("expected a penetration, got {other:?}: {err}"),
+    }
+    assert_eq!(err.particles, vec![0]);
+    // Caught before the centre is past the surface by more than a step's travel.
+    let z = sys.particles().pos[idx(&sys, 0)].z;
+    assert!(z > -2.0 * 1e-6 * 2.0, "caught late: centre at z = {z}");
+    // The same through the decomposition (two ranks) and the run driver.
+    let sc2 = parse(&text, &["balance.ranks=2".into()]);
+    let opts = SimOptions {
+        quiet: true,
+        ..Default::default()
+    };
+    let msg = match sim::run(&sc2, &opts) {
+        Ok(_) => panic!("the run finished with a particle through the floor"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        msg.contains("passing through wall") && msg.contains("floor") && msg.contains("[0]"),
+        "{msg}"
+    );
+}
+
+/// Effective modulus of particle 0's material against the first wall's.
+fn y_eff_wall(sc: &Scene) -> f64 {
+    sc.phys
+        .table
+        .get(sc.particles[0].material, sc.phys.walls[0].material)
+        .y_eff
+}

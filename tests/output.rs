@@ -109,9 +109,19 @@ fn vtu_series_lists_frames_with_the_particle_fields() {
         &SimOptions {
             quiet: true,
             vtu: Some(true),
+            rank_pictures: vec![sc.end_time],
         },
     )
     .unwrap();
+    // The rank picture at the end time: a PNG (signature, and a real image's size).
+    let png = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find(|e| e.file_name().to_string_lossy().contains("_ranks_"))
+        .map(|e| std::fs::read(e.path()).unwrap())
+        .expect("rank picture written");
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(png.len() > 5_000, "{} bytes: an empty picture?", png.len());
     let pvd = std::fs::read_to_string(dir.path().join("batches.pvd")).expect("pvd written");
     let frames: Vec<&str> = pvd.lines().filter(|l| l.contains("<DataSet")).collect();
     assert!(frames.len() >= 3, "{pvd}");

@@ -146,3 +146,42 @@ fn set_through_a_non_table_is_refused() {
     let msg = error_of(BASE, &["dt.x=1"]);
     assert_names(&msg, &["dt.x", "not a table"]);
 }
+
+#[test]
+fn time_step_as_a_fraction_of_the_rayleigh_time() {
+    let plain = parse_scene("scene.toml", BASE, &[]).expect("base");
+    let t_r = plain.limits.rayleigh_s;
+    // dt_rayleigh sets the step and wins over dt.
+    let sc = parse_scene("scene.toml", BASE, &["dt_rayleigh=0.1".to_string()]).expect("0.1");
+    assert!(
+        (sc.phys.dt - 0.1 * t_r).abs() < 1e-15 * t_r.max(1.0),
+        "{} vs {}",
+        sc.phys.dt,
+        t_r
+    );
+    // Over the limit: refused, naming the key that set it.
+    let msg = error_of(BASE, &["dt_rayleigh=0.8"]);
+    assert_names(&msg, &["dt_rayleigh", "Rayleigh"]);
+    assert_names(&error_of(BASE, &["dt_rayleigh=-0.1"]), &["dt_rayleigh"]);
+    // Neither key: what to give.
+    let msg = error_of(&BASE.replace("dt = 1e-6\n", ""), &[]);
+    assert_names(&msg, &["dt", "dt_rayleigh"]);
+}
+
+#[test]
+fn youngs_modulus_divisor_softens_every_material() {
+    let plain = parse_scene("scene.toml", BASE, &[]).expect("base");
+    let soft = parse_scene(
+        "scene.toml",
+        BASE,
+        &["youngs_modulus_divisor=100".to_string()],
+    )
+    .expect("divisor");
+    // The Rayleigh time goes as Y^(-1/2): 100x softer, 10x longer.
+    let ratio = soft.limits.rayleigh_s / plain.limits.rayleigh_s;
+    assert!((ratio - 10.0).abs() < 1e-9, "ratio {ratio}");
+    assert_names(
+        &error_of(BASE, &["youngs_modulus_divisor=0"]),
+        &["youngs_modulus_divisor"],
+    );
+}

@@ -537,7 +537,7 @@ fn remove_outside_keeps_the_history_of_the_rest() {
     let i1 = store.p.id.iter().position(|&x| x == 1).unwrap();
     store.p.pos[i1].z = -1.0; // out of the box
     let (hist, gone) = store.remove_outside(sys.phys.removal_box(), hist);
-    assert_eq!(gone, vec![1]);
+    assert_eq!(gone.iter().map(|s| s.id).collect::<Vec<_>>(), vec![1]);
     assert_eq!(hist.rows(), 2);
     assert_eq!(store.p.n_owned, 2);
     assert_eq!(row_of(2, &store, &hist), before2);

@@ -10,7 +10,9 @@
 //! - Flowing layer: particles within two diameters of the normal to the surface line through its
 //!   midpoint, binned by depth below the line (one diameter per bin); the flowing layer is the
 //!   top run of bins whose mean velocity along the surface points downhill, against the solid
-//!   body rotation that carries the bed up: `flowing_layer_depth_m` (and over d).
+//!   body rotation that carries the bed up: `flowing_layer_depth_m` (and over d), and the
+//!   mean downhill velocity of the particles in it, `flowing_layer_velocity_m_s`.
+//! - Steady state (`steady`): the means of these over the second half of the run's samples.
 
 use super::{max_diameter, Metrics};
 use crate::dem::walls::{Shape, Wall};
@@ -100,19 +102,49 @@ pub fn metrics(p: &Particles, walls: &[Wall]) -> Metrics {
         sum[k] += v.dot(&h) * down.x + v.dot(&zc) * down.y;
         cnt[k] += 1;
     }
-    let mut depth = 0.0;
+    let (mut depth, mut vsum, mut vcnt) = (0.0, 0.0, 0usize);
     for k in 0..nbin {
         if cnt[k] == 0 {
             continue;
         }
         if sum[k] / cnt[k] as f64 > 0.0 {
             depth = (k + 1) as f64 * d;
+            vsum += sum[k];
+            vcnt += cnt[k];
         } else {
             break;
         }
     }
     m.insert("flowing_layer_depth_m".into(), depth);
     m.insert("flowing_layer_depth_over_d".into(), depth / d);
+    m.insert(
+        "flowing_layer_velocity_m_s".into(),
+        if vcnt > 0 { vsum / vcnt as f64 } else { 0.0 },
+    );
+    m
+}
+
+/// Steady-state figures over the second half of the run (the bed settles into its rolling
+/// regime within the first half in every preset): `repose_angle_steady_deg`,
+/// `flowing_layer_depth_steady_m` and `flowing_layer_velocity_steady_m_s`, the means of the
+/// sampled values, and `steady_samples`. A single snapshot's angle scatters by a degree or
+/// two with the avalanches of the surface; the mean is what a reference run is compared on.
+pub fn steady(series: &[(f64, &Metrics)], end_time: f64) -> Metrics {
+    let mut m = Metrics::new();
+    let from = 0.5 * end_time;
+    for (key, out) in [
+        ("repose_angle_deg", "repose_angle_steady_deg"),
+        ("flowing_layer_depth_m", "flowing_layer_depth_steady_m"),
+        (
+            "flowing_layer_velocity_m_s",
+            "flowing_layer_velocity_steady_m_s",
+        ),
+    ] {
+        if let Some((v, n)) = super::mean_after(series, key, from) {
+            m.insert(out.into(), v);
+            m.insert("steady_samples".into(), n as f64);
+        }
+    }
     m
 }
 

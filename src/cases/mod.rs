@@ -44,6 +44,9 @@ pub fn contact_metrics(
             ..c.wall_start.get(i + 1).copied().unwrap_or(0) as usize
         {
             let w = c.wall[k] as usize;
+            if !frames[w].active {
+                continue; // a removed stopper touches nothing
+            }
             if let Some(wc) = walls[w].contact(&frames[w], &p.pos[i], p.radius[i]) {
                 let r = wc.delta_n / (2.0 * p.radius[i]);
                 sum += r;
@@ -71,23 +74,58 @@ pub fn contact_metrics(
     m
 }
 
-/// All metrics of a scene's final state.
+/// All metrics of a scene's final state: the contact figures and the case's own.
 pub fn metrics(
     case: CaseKind,
     store: &Store,
     walls: &[Wall],
     frames: &[crate::dem::walls::WallFrame],
     bounds: (crate::dem::V3, crate::dem::V3),
+    removed_mass: f64,
 ) -> Metrics {
     let mut m = contact_metrics(store, walls, frames);
-    match case {
-        CaseKind::Packing => m.extend(packing::metrics(&store.p, bounds)),
-        CaseKind::Drum => m.extend(drum::metrics(&store.p, walls)),
-        CaseKind::Silo => m.extend(silo::metrics(&store.p, walls)),
-        CaseKind::Vblender => m.extend(vblender::metrics(&store.p)),
-        CaseKind::Generic => {}
-    }
+    m.extend(case_metrics(case, &store.p, walls, bounds, removed_mass));
     m
+}
+
+/// The case's own figures, from positions and velocities alone (no contact lists): what the
+/// time series samples at every `output.every`. `removed_mass` is the mass that has left the
+/// scene so far (a silo's discharge past its bin).
+pub fn case_metrics(
+    case: CaseKind,
+    p: &Particles,
+    walls: &[Wall],
+    bounds: (crate::dem::V3, crate::dem::V3),
+    removed_mass: f64,
+) -> Metrics {
+    match case {
+        CaseKind::Packing => packing::metrics(p, bounds),
+        CaseKind::Drum => drum::metrics(p, walls),
+        CaseKind::Silo => silo::metrics(p, walls, removed_mass),
+        CaseKind::Vblender => vblender::metrics(p),
+        CaseKind::Generic => Metrics::new(),
+    }
+}
+
+/// Figures of the whole run from its sampled case metrics (`(time, metrics)` in time order),
+/// added to the final metrics: drum: the steady-state means of the repose angle and the
+/// flowing layer over the second half of the run; silo: the steady mass flow rate.
+pub fn series_summary(case: CaseKind, series: &[(f64, &Metrics)], end_time: f64) -> Metrics {
+    match case {
+        CaseKind::Drum => drum::steady(series, end_time),
+        CaseKind::Silo => silo::flow_rate(series),
+        _ => Metrics::new(),
+    }
+}
+
+/// Mean of metric `key` over the samples at or after `from`, with the number of samples.
+pub fn mean_after(series: &[(f64, &Metrics)], key: &str, from: f64) -> Option<(f64, usize)> {
+    let v: Vec<f64> = series
+        .iter()
+        .filter(|(t, _)| *t >= from)
+        .filter_map(|(_, m)| m.get(key).copied())
+        .collect();
+    (!v.is_empty()).then(|| (v.iter().sum::<f64>() / v.len() as f64, v.len()))
 }
 
 /// Largest particle diameter, the unit of "away from the walls".

@@ -21,7 +21,18 @@ pub struct RawScene {
     /// Which scene metrics to compute: "packing" or "generic".
     #[serde(default)]
     pub case: Option<String>,
-    pub dt: f64,
+    /// Time step (s). Optional when `dt_rayleigh` is given.
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// Time step as a fraction of the Rayleigh time (at the smallest radius, over every
+    /// material in use, after `youngs_modulus_divisor`); when given it sets the step and `dt`
+    /// is ignored, so a sweep can override a preset's `dt`.
+    #[serde(default)]
+    pub dt_rayleigh: Option<f64>,
+    /// Every material's Young's modulus is divided by this (default 1): the usual speed trick,
+    /// as one key a sweep can vary.
+    #[serde(default)]
+    pub youngs_modulus_divisor: Option<f64>,
     pub end_time: f64,
     #[serde(default)]
     pub gravity: Option<[f64; 3]>,
@@ -515,7 +526,18 @@ impl Check<'_> {
 
 fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigError> {
     let c = Check { file };
-    c.positive("dt", raw.dt)?;
+    match (raw.dt, raw.dt_rayleigh) {
+        (None, None) => {
+            return Err(c.err(
+                "dt",
+                "missing: give dt (seconds) or dt_rayleigh (a fraction of the Rayleigh time)",
+            ))
+        }
+        (Some(dt), None) => c.positive("dt", dt)?,
+        (_, Some(f)) => c.positive("dt_rayleigh", f)?,
+    }
+    let y_divisor = raw.youngs_modulus_divisor.unwrap_or(1.0);
+    c.positive("youngs_modulus_divisor", y_divisor)?;
     c.non_negative("end_time", raw.end_time)?;
     let case = match raw.case.as_deref().unwrap_or("generic") {
         "packing" => CaseKind::Packing,
@@ -575,7 +597,7 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         materials.push(Material {
             name: name.clone(),
             density: m.density,
-            youngs_modulus: m.youngs_modulus,
+            youngs_modulus: m.youngs_modulus / y_divisor,
             poisson: m.poisson,
             restitution: m.restitution,
             friction: m.friction,
@@ -982,15 +1004,19 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
         rayleigh_fraction: StepLimits::RAYLEIGH_FRACTION,
         steps_per_contact: StepLimits::STEPS_PER_CONTACT,
     };
+    let (dt, dt_key) = match raw.dt_rayleigh {
+        Some(f) => (f * rayleigh, "dt_rayleigh"),
+        None => (raw.dt.unwrap_or_default(), "dt"),
+    };
     if !raw.allow_unsafe_dt {
-        if let Some(msg) = limits.check(raw.dt) {
-            return Err(c.err("dt", msg));
+        if let Some(msg) = limits.check(dt) {
+            return Err(c.err(dt_key, msg));
         }
     }
     let max_speed = raw.safety.max_speed.unwrap_or(10.0 * v_expected);
     c.positive("safety.max_speed", max_speed)?;
 
-    let every = raw.output.every.unwrap_or(raw.end_time / 100.0).max(raw.dt);
+    let every = raw.output.every.unwrap_or(raw.end_time / 100.0).max(dt);
     c.positive("output.every", every)?;
     let vtu_every = raw.output.vtu_every.unwrap_or(every);
     c.positive("output.vtu_every", vtu_every)?;
@@ -999,7 +1025,7 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     // energy the scene can supply); more means the integration created energy.
     let energy_per_mass = 0.5 * (2.0 * v_expected).powi(2);
     let phys = Physics {
-        dt: raw.dt,
+        dt,
         gravity,
         skin,
         table,

@@ -39,6 +39,8 @@ pub fn compute<R: Rolling, T: Tangential>(
         pairs_checked: c.pairs.len() as u64,
         ..Default::default()
     };
+    // Penetration check (`KickCheck::deep`): one subtraction and max per contact.
+    let mut deep = f64::NEG_INFINITY;
 
     for (s, &(a, b)) in c.pairs.iter().enumerate() {
         let (a, b) = (a as usize, b as usize);
@@ -64,6 +66,7 @@ pub fn compute<R: Rolling, T: Tangential>(
         }
         stats.contacts += 1;
         let dist = d2.sqrt();
+        deep = deep.max(0.5 * rsum - dist);
         // Coincident centres have no normal; pick a fixed one so the result stays defined.
         let n = if dist > 0.0 { d / dist } else { V3::z() };
         let (ma, mb) = (p.mass[a], p.mass[b]);
@@ -139,6 +142,7 @@ pub fn compute<R: Rolling, T: Tangential>(
                 c.wall_active[k] = true;
             }
             stats.wall_contacts += 1;
+            deep = deep.max(wc.delta_n - ri);
             let wi = p.omega[i];
             let v_rot = (wi * ri).cross(&wc.n);
             let input = ContactInput {
@@ -191,6 +195,7 @@ pub fn compute<R: Rolling, T: Tangential>(
         },
         kinetic: 0.5 * ke,
         mass,
+        deep,
     });
     (stats, check)
 }

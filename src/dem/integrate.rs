@@ -17,6 +17,11 @@ pub struct KickCheck {
     /// Kinetic energy (translational + rotational) and mass of the owned particles.
     pub kinetic: f64,
     pub mass: f64,
+    /// Deepest overlap beyond half the contact's diameter sum (m): positive when two centres
+    /// are closer than their mean radius, or a centre is past a wall's surface, i.e. a
+    /// particle is passing through another or through a wall (a contact far too soft for
+    /// its impact). The step then fails (`TroubleKind::Penetration`).
+    pub deep: f64,
 }
 
 /// The opening half kick and the drift in one pass (what a step does first): the arrays are

@@ -94,6 +94,12 @@ pub enum TroubleKind {
         kinetic: f64,
         bound: f64,
     },
+    /// A particle passing through another or through a wall: the overlap over the contact's
+    /// diameter (pair: ra + rb; wall: 2 r) is above one half. `with` names the partner.
+    Penetration {
+        overlap_over_d: f64,
+        with: String,
+    },
 }
 
 impl fmt::Display for NumericalError {
@@ -109,6 +115,15 @@ impl fmt::Display for NumericalError {
                 f,
                 "kinetic energy {kinetic:.3e} J over its bound {bound:.3e} J (energy created by the \
                  integration: time step too large for the stiffness?)"
+            )?,
+            TroubleKind::Penetration {
+                overlap_over_d,
+                with,
+            } => write!(
+                f,
+                "a particle is passing through {with}: overlap {overlap_over_d:.3} of the \
+                 diameter (over 0.5; the contact is far too soft for the impact: raise Young's \
+                 modulus or lower the speeds)"
             )?,
         }
         write!(
@@ -129,6 +144,55 @@ pub struct Store {
 }
 
 impl Store {
+    /// The deepest contact of the store as a `Penetration` error (what a positive
+    /// `KickCheck::deep` reports): scans the listed pairs and wall contacts.
+    pub fn penetration(
+        &self,
+        phys: &Physics,
+        frames: &[WallFrame],
+        step: u64,
+        time: f64,
+    ) -> NumericalError {
+        let p = &self.p;
+        let c = &self.contacts;
+        let (mut worst, mut ids, mut with) = (f64::NEG_INFINITY, Vec::new(), String::new());
+        for &(a, b) in &c.pairs {
+            let (a, b) = (a as usize, b as usize);
+            let rs = p.radius[a] + p.radius[b];
+            let r = (rs - (p.pos[b] - p.pos[a]).norm()) / rs;
+            if r > worst {
+                worst = r;
+                ids = vec![p.id[a], p.id[b]];
+                with = format!("particle {}", p.id[b]);
+            }
+        }
+        for i in 0..p.n_owned {
+            for k in c.wall_start[i] as usize..c.wall_start[i + 1] as usize {
+                let w = c.wall[k] as usize;
+                if !frames[w].active {
+                    continue;
+                }
+                if let Some(wc) = phys.walls[w].contact(&frames[w], &p.pos[i], p.radius[i]) {
+                    let r = wc.delta_n / (2.0 * p.radius[i]);
+                    if r > worst {
+                        worst = r;
+                        ids = vec![p.id[i]];
+                        with = format!("wall {} ({})", w, phys.walls[w].name);
+                    }
+                }
+            }
+        }
+        NumericalError {
+            step,
+            time,
+            kind: TroubleKind::Penetration {
+                overlap_over_d: worst,
+                with,
+            },
+            particles: ids,
+        }
+    }
+
     /// The opening half kick and the drift, in one pass over the arrays; returns the largest
     /// squared displacement since the last build.
     pub fn kick_drift(&mut self, phys: &Physics) -> f64 {
@@ -153,7 +217,7 @@ impl Store {
 
     /// Removes the owned particles outside `bounds` (a particle that fell out of the scene:
     /// through the silo's bin, out of an open drum end) with their history rows; ghosts must
-    /// be absent. Returns the remaining rows and the removed ids, in slot order. Run it at a
+    /// be absent. Returns the remaining rows and the removed particles, in slot order. Run it at a
     /// rebuild, where the history is exported by id anyway. Remaining particles keep their
     /// order, and a removed particle's partners forget it the way a separated contact is
     /// forgotten, so removal leaves the physics of the rest untouched.
@@ -161,7 +225,7 @@ impl Store {
         &mut self,
         bounds: (V3, V3),
         history: HistoryRows,
-    ) -> (HistoryRows, Vec<u64>) {
+    ) -> (HistoryRows, Vec<ParticleState>) {
         let (lo, hi) = bounds;
         let n = self.p.n_owned;
         let out: Vec<bool> = self.p.pos[..n]
@@ -172,10 +236,7 @@ impl Store {
             return (history, Vec::new());
         }
         let gone = self.p.remove_owned(&out);
-        (
-            history.remove_rows(&out),
-            gone.iter().map(|s| s.id).collect(),
-        )
+        (history.remove_rows(&out), gone)
     }
 
     /// Builds the neighbour lists against owned and ghost particles and resets the
@@ -388,7 +449,7 @@ impl DemSystem {
 
     fn rebuild(&mut self, hist: HistoryRows) -> BuildStats {
         let (hist, gone) = self.store.remove_outside(self.phys.removal_box(), hist);
-        self.removed.extend(gone);
+        self.removed.extend(gone.iter().map(|s| s.id));
         let hist = self.store.sort_owned(&self.grid, hist);
         self.rebuilds += 1;
         self.wall_travel = 0.0;
@@ -436,6 +497,11 @@ impl DemSystem {
                 limit,
                 self.phys.energy_per_mass,
             ));
+        }
+        if k.deep > 0.0 {
+            return Err(self
+                .store
+                .penetration(&self.phys, &self.frames, self.step, self.time));
         }
         Ok(info)
     }

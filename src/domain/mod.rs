@@ -156,6 +156,8 @@ pub struct Domain<T: Transport = InProcess> {
     n_total: usize,
     /// Particles removed so far over all ranks (`n_total` counts every particle inserted).
     removed: u64,
+    /// Their mass (kg), summed over ranks in rank order.
+    removed_mass: f64,
     /// The clock of the per-rank work figures: thread CPU time for virtual ranks (they share
     /// cores and threads), a wall clock when the transport says each rank owns a process.
     clock: fn() -> f64,
@@ -235,6 +237,7 @@ impl<T: Transport> Domain<T> {
             threads: threads.max(1),
             n_total: 0,
             removed: 0,
+            removed_mass: 0.0,
             clock,
         }
     }
@@ -253,6 +256,11 @@ impl<T: Transport> Domain<T> {
     /// Particles removed for leaving the scene (`Physics::removal_box`), over all ranks.
     pub fn removed(&self) -> u64 {
         self.removed
+    }
+
+    /// Mass (kg) of the particles removed so far, over all ranks.
+    pub fn removed_mass(&self) -> f64 {
+        self.removed_mass
     }
 
     /// Adds particles (insertion is global: every rank sees the same list and keeps those in
@@ -381,7 +389,7 @@ impl<T: Transport> Domain<T> {
                 }
             })
             .collect();
-        // One allgather of (vmax2, kinetic, mass) per rank instead of three reductions (under
+        // One allgather of (vmax2, kinetic, mass, deep) per rank instead of four reductions (under
         // MPI each collective is a synchronisation), folded in rank order exactly as `max` and
         // `sum` fold: the same bits as the three reductions.
         let local: Vec<Vec<u8>> = self
@@ -389,19 +397,19 @@ impl<T: Transport> Domain<T> {
             .iter()
             .zip(&v)
             .map(|(r, &v2)| {
-                [v2, r.kinetic, r.mass]
+                [v2, r.kinetic, r.mass, r.deep]
                     .iter()
                     .flat_map(|x| x.to_le_bytes())
                     .collect()
             })
             .collect();
-        let all: Vec<[f64; 3]> = self
+        let all: Vec<[f64; 4]> = self
             .transport
             .allgather(local)
             .iter()
             .map(|b| {
                 let mut rd = Reader::new(b);
-                [rd.f64(), rd.f64(), rd.f64()]
+                [rd.f64(), rd.f64(), rd.f64(), rd.f64()]
             })
             .collect();
         let vmax2 = all.iter().map(|x| x[0]).fold(f64::NEG_INFINITY, f64::max);
@@ -414,7 +422,39 @@ impl<T: Transport> Domain<T> {
         if ke > self.phys.energy_per_mass * mass {
             return Err(self.energy_trouble(ke, mass));
         }
+        if all.iter().any(|x| x[3] > 0.0) {
+            return Err(self.penetration_trouble());
+        }
         Ok(info)
+    }
+
+    /// Some rank saw a particle passing through another or a wall: the deepest contact of the
+    /// ranks hosted here (under MPI the failing process names it; the others report the step).
+    fn penetration_trouble(&self) -> NumericalError {
+        let errs: Vec<NumericalError> = self
+            .ranks
+            .iter()
+            .filter(|r| r.deep > 0.0)
+            .map(|r| {
+                r.store
+                    .penetration(&self.phys, &self.frames, self.step, self.time)
+            })
+            .collect();
+        let depth = |e: &NumericalError| match &e.kind {
+            crate::dem::system::TroubleKind::Penetration { overlap_over_d, .. } => *overlap_over_d,
+            _ => f64::NEG_INFINITY,
+        };
+        errs.into_iter()
+            .max_by(|a, b| depth(a).total_cmp(&depth(b)))
+            .unwrap_or(NumericalError {
+                step: self.step,
+                time: self.time,
+                kind: crate::dem::system::TroubleKind::Penetration {
+                    overlap_over_d: f64::NAN,
+                    with: "a particle or wall on another process".into(),
+                },
+                particles: Vec::new(),
+            })
     }
 
     /// The global kinetic energy is over its bound: name the particles carrying the most.
@@ -539,6 +579,8 @@ impl<T: Transport> Domain<T> {
         self.dirty = false;
         let removed: Vec<f64> = self.ranks.iter().map(|r| r.removed as f64).collect();
         self.removed = self.transport.sum(&removed) as u64;
+        let mass: Vec<f64> = self.ranks.iter().map(|r| r.removed_mass).collect();
+        self.removed_mass = self.transport.sum(&mass);
         if self.distributed() {
             // (Exact: particle counts are far below 2^53.)
             let m: Vec<f64> = self.ranks.iter().map(|r| r.migrated as f64).collect();

@@ -53,12 +53,16 @@ pub struct Rank {
     pub lb_rebuild_s: f64,
     pub(super) d2: f64,
     pub(super) vmax2: f64,
+    /// `KickCheck::deep` of the last force stage.
+    pub(super) deep: f64,
     pub(super) kinetic: f64,
     pub(super) mass: f64,
     /// Particles this rank sent away at the last migration.
     pub(super) migrated: u64,
     /// Particles this rank removed for leaving the scene, over the run.
     pub(super) removed: u64,
+    /// Their mass (kg): what a silo has discharged past its bin.
+    pub(super) removed_mass: f64,
     pub(super) forces: ForceStats,
     pub(super) build: BuildStats,
     /// Particle counts per background cell, encoded for the allgather.
@@ -192,6 +196,7 @@ impl Rank {
         };
         let (hist, gone) = self.store.remove_outside(bounds, hist);
         self.removed += gone.len() as u64;
+        self.removed_mass += gone.iter().map(|s| s.mass).sum::<f64>();
         self.pending = Some(hist);
     }
 
@@ -337,6 +342,7 @@ impl Rank {
             self.vmax2 = k.vmax2;
             self.kinetic = k.kinetic;
             self.mass = k.mass;
+            self.deep = k.deep;
         } else {
             self.forces = self.store.forces(phys, frames);
         }

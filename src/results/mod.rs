@@ -1,6 +1,9 @@
 //! Output: the Parquet tables (per-run parts, merged tables), provenance, the report, and VTK
 //! files for ParaView.
 
+pub mod accuracy;
+pub mod figures;
+pub mod plots;
 pub mod provenance;
 pub mod report;
 pub mod tables;

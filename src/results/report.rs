@@ -7,8 +7,13 @@
 //! table has it, else `wall_s`), the speed-up against scheme `none` with the same other
 //! parameters, the balancing count, the share of time spent balancing and the imbalance.
 //! A column the table does not have yet is left out, not an error.
+//!
+//! Then the figures the data supports (`figures/*.png`, see [`super::figures`]), embedded as
+//! `![caption](figures/x.png)`, and for experiments with reference runs the speed against
+//! error analysis ([`super::accuracy`]).
 
 use super::tables::{self, read_parquet};
+use super::{accuracy, figures};
 use anyhow::Context;
 use polars::prelude::*;
 use std::fmt::Write as _;
@@ -43,7 +48,7 @@ pub fn report(dir: &Path) -> anyhow::Result<String> {
     Ok(md)
 }
 
-fn has(df: &DataFrame, name: &str) -> bool {
+pub(crate) fn has(df: &DataFrame, name: &str) -> bool {
     df.column(name).is_ok()
 }
 
@@ -58,7 +63,7 @@ fn first_str(df: &DataFrame, name: &str) -> Option<String> {
 }
 
 /// The distinct values of a column, as text.
-fn distinct(df: &DataFrame, name: &str) -> Vec<String> {
+pub(crate) fn distinct(df: &DataFrame, name: &str) -> Vec<String> {
     let Ok(c) = df.column(name) else {
         return Vec::new();
     };
@@ -73,7 +78,7 @@ fn distinct(df: &DataFrame, name: &str) -> Vec<String> {
 }
 
 /// The parameter columns of a runs table: the keys of its `params` JSON, as column names.
-fn param_columns(df: &DataFrame) -> Vec<String> {
+pub(crate) fn param_columns(df: &DataFrame) -> Vec<String> {
     let mut keys: Vec<String> = Vec::new();
     for p in distinct(df, "params") {
         if let Ok(serde_json::Value::Object(m)) = serde_json::from_str::<serde_json::Value>(&p) {
@@ -98,6 +103,38 @@ fn param_columns(df: &DataFrame) -> Vec<String> {
     ordered
 }
 
+/// The failed runs (`failed/*.json`): case, parameters and error, so a run that blew up in a
+/// sweep (too large a step, too soft a contact) reads as unstable next to the finished ones.
+fn failed_table(dir: &Path) -> String {
+    let Ok(rd) = std::fs::read_dir(dir.join("failed")) else {
+        return String::new();
+    };
+    let mut rows: Vec<(String, String, String, String)> = rd
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+        .filter_map(|e| {
+            let v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(e.path()).ok()?).ok()?;
+            let s = |k: &str| v.get(k).and_then(|x| x.as_str()).unwrap_or("").to_string();
+            let params = v.get("params").map(|p| p.to_string()).unwrap_or_default();
+            // The error's last line is the numerical trouble itself (the context chain first).
+            let err = s("error").replace('\n', " ").replace('|', "/");
+            Some((s("case"), s("run_id"), params.replace('|', "/"), err))
+        })
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    rows.sort();
+    let mut md =
+        String::from("## Failed runs\n\n| case | run | parameters | error |\n|---|---|---|---|\n");
+    for (c, id, p, e) in rows {
+        let _ = writeln!(md, "| {c} | `{id}` | `{p}` | {e} |");
+    }
+    md.push('\n');
+    md
+}
+
 fn render(dir: &Path, runs: &DataFrame) -> anyhow::Result<String> {
     let mut md = String::new();
     let name = first_str(runs, "experiment").unwrap_or_else(|| {
@@ -119,6 +156,7 @@ fn render(dir: &Path, runs: &DataFrame) -> anyhow::Result<String> {
         runs.height(),
         dir.display()
     );
+    md.push_str(&failed_table(dir));
     if runs.height() == 0 {
         return Ok(md);
     }
@@ -226,14 +264,49 @@ fn render(dir: &Path, runs: &DataFrame) -> anyhow::Result<String> {
     }
 
     let lb_path = dir.join("lb_events.parquet");
+    let mut events = None;
     if lb_path.is_file() {
-        let events = read_parquet(&lb_path)?;
-        if let Some(t) = lb_summary(runs, &events, &keys)? {
+        let ev = read_parquet(&lb_path)?;
+        if let Some(t) = lb_summary(runs, &ev, &keys)? {
             md.push_str("\n## Rebalances (lb_events)\n\n");
             md.push_str(&markdown_table(&t));
             md.push_str("\nColumns: `events` rebalances over all repeats; the others are means per event.\n");
         }
+        events = Some(ev);
     }
+    let steps_path = dir.join("steps.parquet");
+    let steps = if steps_path.is_file() {
+        Some(read_parquet(&steps_path)?)
+    } else {
+        None
+    };
+
+    let mut figs = figures::draw_all(dir, runs, steps.as_ref(), events.as_ref());
+    if !figs.figures.is_empty() {
+        md.push_str("\n## Figures\n\n");
+        for f in &figs.figures {
+            let _ = writeln!(md, "![{}]({})\n", f.caption, f.file);
+        }
+    }
+    let cases = accuracy::analyse(runs)?;
+    if !cases.is_empty() {
+        md.push('\n');
+        md.push_str(&accuracy::markdown(&cases));
+        let mut acc = figures::Figures::default();
+        accuracy::draw(dir, &cases, &mut acc);
+        for f in &acc.figures {
+            let _ = writeln!(md, "![{}]({})\n", f.caption, f.file);
+        }
+        figs.figures.extend(acc.figures);
+        figs.notes.extend(acc.notes);
+    }
+    if !figs.notes.is_empty() {
+        md.push_str("\nFigures not drawn:\n\n");
+        for n in &figs.notes {
+            let _ = writeln!(md, "- {n}");
+        }
+    }
+    figures::remove_stale(dir, &figs.figures);
     Ok(md)
 }
 

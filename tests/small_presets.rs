@@ -1,0 +1,179 @@
+//! The small presets of the drum, the silo and the V-blender (experiments/scenes/*-small.toml)
+//! through the decomposition: every partitioner x every scheme on several virtual ranks, each
+//! compared with one rank (DESIGN.md invariant 1) at a checkpoint every 250 steps, with the
+//! drum's mantle and caps and the V-blender's vessel rotating and the silo's stopper removed
+//! mid-run. The presets are the files a user runs, shrunk only in particle count, filling
+//! region and time (the `--set` overrides below) so the 63 runs take seconds, not hours.
+
+use dembal::config::scene::load_scene;
+use dembal::sim::Simulation;
+use std::path::PathBuf;
+
+const CHECK_EVERY: u64 = 250;
+
+fn preset(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("experiments/scenes")
+        .join(format!("{name}-small.toml"))
+}
+
+/// The shrinking overrides of each preset: fewer particles, inserted close to where they
+/// settle, walls moving from the start, and a short run.
+fn shrink(name: &str) -> Vec<String> {
+    let v: &[&str] = match name {
+        // 600 particles dropped from 1 cm above the mantle, which turns 6x faster than the
+        // preset's (surface speed 0.6 m/s) so the bed is dragged along within the run.
+        "drum" => &[
+            "insertion.0.count=600",
+            "insertion.0.per_batch=600",
+            "insertion.0.region={ min = [-0.0165, -0.02, -0.05], max = [0.0165, 0.02, -0.01] }",
+            "walls.0.rotate.omega=10.0",
+            "end_time=0.06",
+        ],
+        // 600 particles in the upper hopper; the stopper goes at 0.02 s, they reach the outlet
+        // at about 0.15 s and start to flow out.
+        "silo" => &[
+            "insertion.0.count=600",
+            "insertion.0.per_batch=600",
+            "insertion.0.region={ min = [-0.07, 0.003, 0.12], max = [0.07, 0.027, 0.22] }",
+            "walls.7.active=[0.0, 0.02]",
+            "end_time=0.2",
+        ],
+        // 300 particles of each colour; the vessel turns from t = 0 at 120 rpm (0.2 turns).
+        "vblender" => &[
+            "insertion.0.count=300",
+            "insertion.0.per_batch=300",
+            "insertion.1.count=300",
+            "insertion.1.per_batch=300",
+            "walls.0.rotate.rpm=120.0",
+            "walls.0.rotate.start=0.0",
+            "end_time=0.1",
+        ],
+        other => panic!("no preset {other}"),
+    };
+    v.iter().map(|s| s.to_string()).collect()
+}
+
+struct Trace {
+    digests: Vec<String>,
+    lb_events: usize,
+    migrated: u64,
+    /// Moving-wall evidence: the fastest particle at the end (m/s).
+    max_speed: f64,
+}
+
+fn trace(name: &str, extra: &[String]) -> Trace {
+    let mut sets = shrink(name);
+    sets.extend_from_slice(extra);
+    let sc = load_scene(&preset(name), &sets).unwrap_or_else(|e| panic!("{e}"));
+    let steps = (sc.end_time / sc.phys.dt).round() as u64;
+    let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
+    let mut digests = Vec::new();
+    let mut migrated = 0;
+    for k in 1..=steps {
+        let o = sim
+            .step()
+            .unwrap_or_else(|e| panic!("{name} {extra:?}: {e}"));
+        migrated += o.migrated;
+        if k % CHECK_EVERY == 0 || k == steps {
+            digests.push(sim.digest());
+        }
+    }
+    let max_speed = sim
+        .dom
+        .all_states()
+        .iter()
+        .map(|s| s.vel.norm())
+        .fold(0.0, f64::max);
+    Trace {
+        digests,
+        lb_events: sim.lb_events.len(),
+        migrated,
+        max_speed,
+    }
+}
+
+/// The decomposition keys of one run: a rebalance (or a dynamic check) every 100 steps of
+/// the scene's `dt`, `once` a third of the way into the run.
+fn balance_sets(
+    ranks: usize,
+    partitioner: &str,
+    weight: &str,
+    scheme: &str,
+    dt: f64,
+    end: f64,
+) -> Vec<String> {
+    vec![
+        format!("balance.ranks={ranks}"),
+        format!("balance.partitioner=\"{partitioner}\""),
+        format!("balance.weight=\"{weight}\""),
+        format!("balance.scheme=\"{scheme}\""),
+        format!("balance.every={}", 100.0 * dt),
+        format!("balance.at={}", end / 3.0),
+        "balance.threshold=0.2".into(),
+    ]
+}
+
+fn check_preset(name: &str) {
+    let base = load_scene(&preset(name), &shrink(name)).unwrap_or_else(|e| panic!("{e}"));
+    let (dt, end) = (base.phys.dt, base.end_time);
+    let reference = trace(name, &["balance.ranks=1".into()]);
+    assert!(
+        reference.max_speed > 0.05,
+        "{name}: nothing moves (max speed {})",
+        reference.max_speed
+    );
+    let partitioners = [
+        "sfc-morton",
+        "sfc-hilbert",
+        "rcb",
+        "metis-kway",
+        "metis-recursive",
+    ];
+    let schemes = ["none", "once", "frequent", "dynamic"];
+    let ranks = [2, 3, 5, 8];
+    let weights = ["linear", "quadratic"];
+    // Runs in which some particle changed rank: not every one must (a symmetric split of
+    // the V-blender at R = 2 keeps both arms whole), but most must, or nothing was tested.
+    let mut migrating = 0;
+    for (i, p) in partitioners.iter().enumerate() {
+        for (j, s) in schemes.iter().enumerate() {
+            let r = ranks[(i + j) % ranks.len()];
+            let w = weights[(i + 2 * j) % 2];
+            let t = trace(name, &balance_sets(r, p, w, s, dt, end));
+            for (k, (a, b)) in reference.digests.iter().zip(&t.digests).enumerate() {
+                assert_eq!(
+                    a, b,
+                    "{name} {p} {s} {w} R={r}: state differs from one rank at checkpoint {k}"
+                );
+            }
+            assert_eq!(t.digests.len(), reference.digests.len());
+            match *s {
+                "none" => assert_eq!(t.lb_events, 0),
+                "once" => assert_eq!(t.lb_events, 1, "{name} {p} {s}"),
+                "frequent" => assert!(t.lb_events >= 5, "{name} {p} {s}: {}", t.lb_events),
+                _ => {}
+            }
+            migrating += (t.migrated > 0) as usize;
+        }
+    }
+    assert!(
+        migrating >= 12,
+        "{name}: only {migrating} of 20 runs moved a particle between ranks"
+    );
+}
+
+#[test]
+fn drum_small_any_decomposition_gives_the_one_rank_states() {
+    check_preset("drum");
+}
+
+#[test]
+fn silo_small_any_decomposition_gives_the_one_rank_states() {
+    check_preset("silo");
+}
+
+#[test]
+fn vblender_small_any_decomposition_gives_the_one_rank_states() {
+    check_preset("vblender");
+}
