@@ -441,14 +441,41 @@ fn lb_cost(fig_dir: &Path, r: &Runs, events: &DataFrame, out: &mut Figures) {
     let part = part_col
         .map(|c| r.text(c))
         .unwrap_or_else(|| vec!["–".into(); r.n]);
-    for (xcol, short, xlabel) in [
-        ("particles", "particles", "particles (count; log scale)"),
-        ("balance_ranks", "ranks", "ranks (count; log scale)"),
+    for (xcol, short, xlabel, other) in [
+        (
+            "particles",
+            "particles",
+            "particles (count; log scale)",
+            "balance_ranks",
+        ),
+        (
+            "balance_ranks",
+            "ranks",
+            "ranks (count; log scale)",
+            "particles",
+        ),
     ] {
         let xs = r.num(xcol);
+        let os = r.num(other);
         for case in r.cases() {
             let rows: Vec<usize> = (0..r.n)
                 .filter(|&i| r.case[i] == case && cost[i].is_some() && xs[i].is_some())
+                .collect();
+            // Hold the other variable at its most common value (a sweep over particles at
+            // 8 ranks and one over ranks at 30 000 particles share the point (30 000, 8)):
+            // a curve against ranks must not average over particle counts.
+            let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+            for &i in &rows {
+                *counts.entry(format!("{:?}", os[i])).or_default() += 1;
+            }
+            let mode = counts
+                .iter()
+                .max_by_key(|(_, c)| **c)
+                .map(|(k, _)| k.clone())
+                .unwrap_or_default();
+            let rows: Vec<usize> = rows
+                .into_iter()
+                .filter(|&i| format!("{:?}", os[i]) == mode)
                 .collect();
             let distinct_x = sorted_distinct(
                 rows.iter()
@@ -484,7 +511,12 @@ fn lb_cost(fig_dir: &Path, r: &Runs, events: &DataFrame, out: &mut Figures) {
                 series.push(s.with_err(e));
             }
             let file = format!("lb_cost_vs_{short}_{}.png", slug(&case));
-            let title = format!("{case}: balancing time per call against {short}");
+            let held = rows
+                .first()
+                .and_then(|&i| os[i])
+                .map(|v| format!(" ({} = {})", other.trim_start_matches("balance_"), v))
+                .unwrap_or_default();
+            let title = format!("{case}: balancing time per call against {short}{held}");
             let labels = Labels::new(
                 &title,
                 xlabel,
