@@ -393,7 +393,8 @@ pub fn markdown(cases: &[CaseAccuracy]) -> String {
     let _ = writeln!(
         md,
         "Error: the largest relative error |q - q_ref| / |q_ref| over the case's reference \
-         quantities, against the run of matrix `{REFERENCE}` of the case. Speed: simulated \
+         quantities, against the mean of the runs of matrix `{REFERENCE}` of the case (their \
+         seed-to-seed spread is the error floor: below it a difference does not rank runs). Speed: simulated \
          seconds per wall second (simulated_time / wall_s); particle-steps/s as measured. \
          Pareto: no other run at least as fast and at most as wrong (better in one). \
          Recommended: the fastest run with an error under {:.0} %.\n",
@@ -598,12 +599,14 @@ pub fn draw(dir: &Path, cases: &[CaseAccuracy], out: &mut Figures) {
                     log_y: true,
                     ..LineOptions::default()
                 },
+                (c.reference_repeats > 1 && c.noise_floor > 0.0)
+                    .then_some((c.noise_floor, "reference seed spread (error floor)")),
             );
             out.push(
                 &file,
                 format!(
-                    "{title} (error: largest relative error of {qtxt} against run {}{zero_note}); Pareto front joined and labelled",
-                    c.reference_id
+                    "{title} (error: largest relative error of {qtxt} against the mean of {} reference run(s){zero_note}; red line: their seed-to-seed spread); Pareto front joined and labelled",
+                    c.reference_repeats
                 ),
                 res,
             );

@@ -990,6 +990,7 @@ pub fn pareto_chart(
     front: &[bool],
     point_labels: &[String],
     opts: LineOptions,
+    floor: Option<(f64, &str)>,
 ) -> anyhow::Result<()> {
     let mut others = Series::new("dominated runs", Vec::new(), Vec::new());
     let mut best = Series::new("Pareto front", Vec::new(), Vec::new());
@@ -1011,7 +1012,10 @@ pub fn pareto_chart(
     }
     render(path, |root| {
         let all: Vec<(f64, f64, f64)> = others.points().into_iter().chain(best.points()).collect();
-        let xr = axis_range(all.iter().map(|p| p.0), opts.log_x, false);
+        let fx = floor
+            .map(|f| f.0)
+            .filter(|x| x.is_finite() && (!opts.log_x || *x > 0.0));
+        let xr = axis_range(all.iter().map(|p| p.0).chain(fx), opts.log_x, false);
         let yr = headroom(
             axis_range(all.iter().map(|p| p.1), opts.log_y, false),
             opts.log_y,
@@ -1037,6 +1041,7 @@ pub fn pareto_chart(
             notes: &notes,
             opts,
             corner,
+            floor: fx.map(|x| (x, floor.map(|f| f.1).unwrap_or(""), yr)),
         };
         match (opts.log_x, opts.log_y) {
             (false, false) => ctx.draw(root, xr.0..xr.1, yr.0..yr.1),
@@ -1054,6 +1059,8 @@ struct ParetoCtx<'a> {
     notes: &'a [(f64, f64, String, bool)],
     opts: LineOptions,
     corner: SeriesLabelPosition,
+    /// A vertical line at this x (the error floor), its legend label and the y range.
+    floor: Option<(f64, &'a str, (f64, f64))>,
 }
 
 impl ParetoCtx<'_> {
@@ -1086,6 +1093,14 @@ impl ParetoCtx<'_> {
         let keep = |p: &(f64, f64, f64)| {
             (!self.opts.log_x || p.0 > 0.0) && (!self.opts.log_y || p.1 > 0.0)
         };
+        if let Some((x, label, (y0, y1))) = self.floor {
+            let red = RGBColor(BALANCING_RED.0, BALANCING_RED.1, BALANCING_RED.2);
+            chart
+                .draw_series(LineSeries::new([(x, y0), (x, y1)], red.stroke_width(1)))
+                .map_err(err)?
+                .label(label)
+                .legend(move |(lx, ly)| PathElement::new(vec![(lx, ly), (lx + 20, ly)], red));
+        }
         let grey = RGBColor(150, 150, 150);
         let o: Vec<_> = self.others.points().into_iter().filter(keep).collect();
         if !o.is_empty() {
