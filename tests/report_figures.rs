@@ -138,6 +138,11 @@ fn synthetic_experiment(dir: &Path) {
                                             "load_imbalance",
                                             Cell::Float(1.1 + 0.8 * noise(k * 1000 + s as u64)),
                                         );
+                                        // The packing's sampled scene metric.
+                                        st.push(
+                                            "metric_core_solid_fraction",
+                                            Cell::Float(0.6 * t / (t + 0.01)),
+                                        );
                                         steps.push(st);
                                     }
                                     for c in 0..lb_calls {
@@ -194,6 +199,7 @@ fn every_figure_the_data_supports_is_drawn_and_embedded() {
         "imbalance_packing_once.png",
         "imbalance_packing_frequent.png",
         "imbalance_packing_dynamic.png",
+        "series_packing.png",
     ];
     for f in expected {
         check_png(&dir.join("figures").join(f));

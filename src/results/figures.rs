@@ -233,6 +233,7 @@ pub fn draw_all(
             scheme_bars(&fig_dir, &r, &mut out);
             if let Some(st) = steps {
                 imbalance(&fig_dir, &r, st, events, &mut out);
+                scene_series(&fig_dir, &r, st, &mut out);
             }
         }
     }
@@ -240,7 +241,8 @@ pub fn draw_all(
 }
 
 /// The file-name prefixes of the report's figures (only these are ever removed as stale).
-pub const PREFIXES: [&str; 7] = [
+pub const PREFIXES: [&str; 8] = [
+    "series_",
     "time_vs_",
     "lb_cost_vs_",
     "time_split_vs_frequency_",
@@ -707,6 +709,95 @@ fn scheme_bars(fig_dir: &Path, r: &Runs, out: &mut Figures) {
 }
 
 /// (e) imbalance against time, one run per scheme, rebalances marked.
+/// The sampled scene metric of each case (steps.metric_*) against time, one line per run (at
+/// most `MAX_SERIES`, in run-id order): the silo's discharged mass, the drum's repose angle,
+/// the V-blender's Lacey index, the packing's core solid fraction.
+const SERIES: [(&str, &str, &str); 4] = [
+    ("silo", "metric_discharged_mass_kg", "discharged mass (kg)"),
+    (
+        "drum",
+        "metric_repose_angle_deg",
+        "dynamic angle of repose (deg)",
+    ),
+    (
+        "vblender",
+        "metric_lacey_mixing_index",
+        "Lacey mixing index (-)",
+    ),
+    (
+        "packing",
+        "metric_core_solid_fraction",
+        "core solid fraction (-)",
+    ),
+];
+const MAX_SERIES: usize = 8;
+
+fn scene_series(fig_dir: &Path, r: &Runs, steps: &DataFrame, out: &mut Figures) {
+    let (Some(sid), Some(st)) = (text(steps, "run_id"), num(steps, "time")) else {
+        return;
+    };
+    let run_id = r.text("run_id");
+    for case in r.cases() {
+        let Some(&(_, col, ylabel)) = SERIES.iter().find(|s| s.0 == case) else {
+            continue;
+        };
+        let Some(v) = num(steps, col) else { continue };
+        let mut ids: Vec<&String> = (0..r.n)
+            .filter(|&i| r.case[i] == case)
+            .map(|i| &run_id[i])
+            .collect();
+        ids.sort();
+        ids.truncate(MAX_SERIES);
+        let mut series = Vec::new();
+        for id in &ids {
+            let (mut x, mut y) = (Vec::new(), Vec::new());
+            for k in 0..st.len() {
+                if sid[k].as_deref() == Some(id.as_str()) {
+                    if let (Some(t), Some(m)) = (st[k], v[k]) {
+                        x.push(t);
+                        y.push(m);
+                    }
+                }
+            }
+            if x.len() >= 2 {
+                let label = match r.varying.first() {
+                    Some(c) => {
+                        let i = run_id.iter().position(|x| x == *id).unwrap_or(0);
+                        format!("{} ({})", id, r.text(c)[i])
+                    }
+                    None => id.to_string(),
+                };
+                series.push(Series::new(label, x, y));
+            }
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let file = format!("series_{}.png", slug(&case));
+        let title = format!(
+            "{case}: {} against time",
+            ylabel.split(" (").next().unwrap_or(col)
+        );
+        let res = plots::line_chart(
+            &path(fig_dir, &file),
+            &Labels::new(&title, "simulated time (s)", ylabel),
+            &series,
+            LineOptions {
+                lines: true,
+                markers: false,
+                ..LineOptions::default()
+            },
+        );
+        out.push(
+            &file,
+            format!(
+                "{title}: `{col}` of the steps table (sampled every output.every), one line per run (at most {MAX_SERIES})"
+            ),
+            res,
+        );
+    }
+}
+
 fn imbalance(
     fig_dir: &Path,
     r: &Runs,

@@ -198,6 +198,59 @@ fn rgb(c: (u8, u8, u8)) -> RGBColor {
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
+/// The house legend box (white, translucent, grey border) at `pos`.
+fn draw_legend<'b: 'a, 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    pos: SeriesLabelPosition,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .label_font(font(15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .map_err(err)
+}
+
+/// A titled x-y chart with the house mesh (labels, tick format, grid colours) drawn: what
+/// every line, time-series and Pareto chart starts from.
+fn xy_chart<'a, 'b, X, Y>(
+    root: &'a Area<'b>,
+    labels: &Labels,
+    x: X,
+    y: Y,
+) -> anyhow::Result<
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X::CoordDescType, Y::CoordDescType>>,
+>
+where
+    X: AsRangedCoord<Value = f64>,
+    Y: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
+    let mut chart = ChartBuilder::on(root)
+        .caption(&labels.title, title_font(&labels.title, WIDTH))
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(&labels.x)
+        .y_desc(&labels.y)
+        .label_style(font(15))
+        .axis_desc_style(font(17))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .light_line_style(RGBColor(244, 244, 244))
+        .bold_line_style(RGBColor(210, 210, 210))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing: {e}")
 }
@@ -434,25 +487,7 @@ impl XyCtx<'_> {
         X::CoordDescType: ValueFormatter<f64>,
         Y::CoordDescType: ValueFormatter<f64>,
     {
-        let mut chart = ChartBuilder::on(root)
-            .caption(&self.labels.title, title_font(&self.labels.title, WIDTH))
-            .margin(15)
-            .x_label_area_size(55)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x, y)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(&self.labels.x)
-            .y_desc(&self.labels.y)
-            .label_style(font(15))
-            .axis_desc_style(font(17))
-            .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v))
-            .light_line_style(RGBColor(244, 244, 244))
-            .bold_line_style(RGBColor(210, 210, 210))
-            .draw()
-            .map_err(err)?;
+        let mut chart = xy_chart(root, self.labels, x, y)?;
         let mut legend = false;
         if !self.events.is_empty() {
             let width = if self.events.len() > 10 { 1 } else { 2 };
@@ -534,14 +569,7 @@ impl XyCtx<'_> {
             }
         }
         if legend {
-            chart
-                .configure_series_labels()
-                .position(self.corner.clone())
-                .label_font(font(15))
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(160, 160, 160))
-                .draw()
-                .map_err(err)?;
+            draw_legend(&mut chart, self.corner.clone())?;
         }
         Ok(())
     }
@@ -805,14 +833,7 @@ pub fn grouped_bars(
                     .map_err(err)?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(font(15))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
@@ -869,14 +890,7 @@ pub fn stacked_bars(
                 .label(&l.label)
                 .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 16, y + 6)], c.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(font(15))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
@@ -1071,25 +1085,7 @@ impl ParetoCtx<'_> {
         X::CoordDescType: ValueFormatter<f64>,
         Y::CoordDescType: ValueFormatter<f64>,
     {
-        let mut chart = ChartBuilder::on(root)
-            .caption(&self.labels.title, title_font(&self.labels.title, WIDTH))
-            .margin(15)
-            .x_label_area_size(55)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x, y)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(&self.labels.x)
-            .y_desc(&self.labels.y)
-            .label_style(font(15))
-            .axis_desc_style(font(17))
-            .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v))
-            .light_line_style(RGBColor(244, 244, 244))
-            .bold_line_style(RGBColor(210, 210, 210))
-            .draw()
-            .map_err(err)?;
+        let mut chart = xy_chart(root, self.labels, x, y)?;
         let keep = |p: &(f64, f64, f64)| {
             (!self.opts.log_x || p.0 > 0.0) && (!self.opts.log_y || p.1 > 0.0)
         };
@@ -1145,14 +1141,7 @@ impl ParetoCtx<'_> {
                     + Text::new(s.clone(), (dx, -5), font(12).pos(Pos::new(h, VPos::Bottom)))
             }))
             .map_err(err)?;
-        chart
-            .configure_series_labels()
-            .position(self.corner.clone())
-            .label_font(font(15))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, self.corner.clone())?;
         Ok(())
     }
 }
