@@ -40,7 +40,9 @@ impl Provenance {
         let git_dirty = if git_commit == "unknown" {
             None
         } else {
-            git(&["status", "--porcelain"]).map(|s| !s.is_empty())
+            // Tracked files only: the results a run writes into the tree are not changes to
+            // the code that produced them.
+            git(&["status", "--porcelain", "--untracked-files=no"]).map(|s| !s.is_empty())
         };
         Provenance {
             git_commit,
