@@ -111,10 +111,12 @@ fn sets(ranks: usize, partitioner: &str, weight: &str, scheme: &str) -> Vec<Stri
     v
 }
 
-/// Every partitioner x every scheme, with the rank count (2, 3, 7, 16) and the weight model
-/// rotated, each compared with one rank at every one of 2000 steps.
-#[test]
-fn any_decomposition_gives_the_one_rank_states() {
+/// Every partitioner x every scheme (20 runs), with the rank count taken in turn from `ranks`
+/// and the weight model alternating, so each partitioner meets several rank counts and both
+/// weights: (partitioner, scheme, ranks, weight).
+pub(crate) fn decompositions(
+    ranks: &[usize],
+) -> Vec<(&'static str, &'static str, usize, &'static str)> {
     let partitioners = [
         "sfc-morton",
         "sfc-hilbert",
@@ -123,23 +125,36 @@ fn any_decomposition_gives_the_one_rank_states() {
         "metis-recursive",
     ];
     let schemes = ["none", "once", "frequent", "dynamic"];
-    let ranks = [2, 3, 7, 16];
     let weights = ["linear", "quadratic"];
-    let mut n = 0;
+    let mut out = Vec::new();
     for (i, p) in partitioners.iter().enumerate() {
         for (j, s) in schemes.iter().enumerate() {
-            let r = ranks[(i + j) % ranks.len()];
-            let w = weights[(i + 2 * j) % 2];
-            let (events, migrated) = assert_same(&sets(r, p, w, s));
-            match *s {
-                "none" => assert_eq!(events, 0),
-                "once" => assert_eq!(events, 1, "{p} {s}"),
-                "frequent" => assert_eq!(events, (STEPS / 25) as usize, "{p} {s}"),
-                _ => assert!(events >= 1, "{p} {s}: the dynamic check never fired"),
-            }
-            assert!(migrated > 0, "{p} {s} R={r}: no particle ever changed rank");
-            n += 1;
+            out.push((
+                *p,
+                *s,
+                ranks[(i + j) % ranks.len()],
+                weights[(i + 2 * j) % 2],
+            ));
         }
+    }
+    out
+}
+
+/// Every partitioner x every scheme, with the rank count (2, 3, 7, 16) and the weight model
+/// rotated, each compared with one rank at every one of 2000 steps.
+#[test]
+fn any_decomposition_gives_the_one_rank_states() {
+    let mut n = 0;
+    for (p, s, r, w) in decompositions(&[2, 3, 7, 16]) {
+        let (events, migrated) = assert_same(&sets(r, p, w, s));
+        match s {
+            "none" => assert_eq!(events, 0),
+            "once" => assert_eq!(events, 1, "{p} {s}"),
+            "frequent" => assert_eq!(events, (STEPS / 25) as usize, "{p} {s}"),
+            _ => assert!(events >= 1, "{p} {s}: the dynamic check never fired"),
+        }
+        assert!(migrated > 0, "{p} {s} R={r}: no particle ever changed rank");
+        n += 1;
     }
     assert_eq!(n, 20);
 }

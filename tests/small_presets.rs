@@ -123,39 +123,25 @@ fn check_preset(name: &str) {
         "{name}: nothing moves (max speed {})",
         reference.max_speed
     );
-    let partitioners = [
-        "sfc-morton",
-        "sfc-hilbert",
-        "rcb",
-        "metis-kway",
-        "metis-recursive",
-    ];
-    let schemes = ["none", "once", "frequent", "dynamic"];
-    let ranks = [2, 3, 5, 8];
-    let weights = ["linear", "quadratic"];
     // Runs in which some particle changed rank: not every one must (a symmetric split of
     // the V-blender at R = 2 keeps both arms whole), but most must, or nothing was tested.
     let mut migrating = 0;
-    for (i, p) in partitioners.iter().enumerate() {
-        for (j, s) in schemes.iter().enumerate() {
-            let r = ranks[(i + j) % ranks.len()];
-            let w = weights[(i + 2 * j) % 2];
-            let t = trace(name, &balance_sets(r, p, w, s, dt, end));
-            for (k, (a, b)) in reference.digests.iter().zip(&t.digests).enumerate() {
-                assert_eq!(
-                    a, b,
-                    "{name} {p} {s} {w} R={r}: state differs from one rank at checkpoint {k}"
-                );
-            }
-            assert_eq!(t.digests.len(), reference.digests.len());
-            match *s {
-                "none" => assert_eq!(t.lb_events, 0),
-                "once" => assert_eq!(t.lb_events, 1, "{name} {p} {s}"),
-                "frequent" => assert!(t.lb_events >= 5, "{name} {p} {s}: {}", t.lb_events),
-                _ => {}
-            }
-            migrating += (t.migrated > 0) as usize;
+    for (p, s, r, w) in crate::invariance::decompositions(&[2, 3, 5, 8]) {
+        let t = trace(name, &balance_sets(r, p, w, s, dt, end));
+        for (k, (a, b)) in reference.digests.iter().zip(&t.digests).enumerate() {
+            assert_eq!(
+                a, b,
+                "{name} {p} {s} {w} R={r}: state differs from one rank at checkpoint {k}"
+            );
         }
+        assert_eq!(t.digests.len(), reference.digests.len());
+        match s {
+            "none" => assert_eq!(t.lb_events, 0),
+            "once" => assert_eq!(t.lb_events, 1, "{name} {p} {s}"),
+            "frequent" => assert!(t.lb_events >= 5, "{name} {p} {s}: {}", t.lb_events),
+            _ => {}
+        }
+        migrating += (t.migrated > 0) as usize;
     }
     assert!(
         migrating >= 12,
