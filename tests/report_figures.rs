@@ -138,11 +138,6 @@ fn synthetic_experiment(dir: &Path) {
                                             "load_imbalance",
                                             Cell::Float(1.1 + 0.8 * noise(k * 1000 + s as u64)),
                                         );
-                                        // The packing's sampled scene metric.
-                                        st.push(
-                                            "metric_core_solid_fraction",
-                                            Cell::Float(0.6 * t / (t + 0.01)),
-                                        );
                                         steps.push(st);
                                     }
                                     for c in 0..lb_calls {
@@ -199,7 +194,6 @@ fn every_figure_the_data_supports_is_drawn_and_embedded() {
         "imbalance_packing_once.png",
         "imbalance_packing_frequent.png",
         "imbalance_packing_dynamic.png",
-        "series_packing.png",
     ];
     for f in expected {
         check_png(&dir.join("figures").join(f));
@@ -252,6 +246,8 @@ fn only_the_figures_the_data_supports() {
             st.str("run_id", &id);
             st.push("time", Cell::Float(s as f64 * 0.1));
             st.push("weight_imbalance", Cell::Float(1.0 + 0.05 * s as f64));
+            // The drum's sampled angle of repose: its series figure.
+            st.push("metric_repose_angle_deg", Cell::Float(3.0 * s as f64));
             steps.push(st);
         }
         let mut e = Row::default();
@@ -272,7 +268,11 @@ fn only_the_figures_the_data_supports() {
     got.sort();
     assert_eq!(
         got,
-        ["imbalance_drum_once.png", "lb_cost_vs_ranks_drum.png"]
+        [
+            "imbalance_drum_once.png",
+            "lb_cost_vs_ranks_drum.png",
+            "series_drum.png"
+        ]
     );
     for f in &got {
         check_png(&dir.join("figures").join(f));

@@ -14,7 +14,7 @@
 //!   than one `balance_every`: stacked bars of simulation (time - lb_time_s) and balancing
 //!   (lb_time_s, red) against the balancing frequency 1/balance_every (paper figure 5).
 //! - `time_by_scheme_<case>[_r<ranks>].png`: grouped bars of the time per partitioner, one bar
-//!   per scheme (paper figures 8, 10, 11), when schemes or partitioners vary.
+//!   per scheme (paper figures 8, 10, 11), when the experiment varies the scheme.
 //! - `imbalance_<case>_<scheme>.png`: `weight_imbalance` and `load_imbalance` of the steps
 //!   table against time for one run per scheme (the first partitioner, weight, ranks and value
 //!   of every other varying parameter; the first repeat), its rebalances as vertical lines.
@@ -634,6 +634,11 @@ fn scheme_bars(fig_dir: &Path, r: &Runs, out: &mut Figures) {
     if !has(r.df, "balance_scheme") {
         return;
     }
+    // A figure "per scheme" needs schemes to compare: with one scheme the bars would only
+    // average over whatever else the experiment varies (the particle counts of a cost study).
+    if !r.varies("balance_scheme") {
+        return;
+    }
     let scheme = r.text("balance_scheme");
     let part = r
         .partitioner_col()
@@ -708,11 +713,11 @@ fn scheme_bars(fig_dir: &Path, r: &Runs, out: &mut Figures) {
     }
 }
 
-/// (e) imbalance against time, one run per scheme, rebalances marked.
 /// The sampled scene metric of each case (steps.metric_*) against time, one line per run (at
 /// most `MAX_SERIES`, in run-id order): the silo's discharged mass, the drum's repose angle,
-/// the V-blender's Lacey index, the packing's core solid fraction.
-const SERIES: [(&str, &str, &str); 4] = [
+/// the V-blender's Lacey index. Not the packing: its core solid fraction describes a settled
+/// bed and means nothing while the particles still fall.
+const SERIES: [(&str, &str, &str); 3] = [
     ("silo", "metric_discharged_mass_kg", "discharged mass (kg)"),
     (
         "drum",
@@ -723,11 +728,6 @@ const SERIES: [(&str, &str, &str); 4] = [
         "vblender",
         "metric_lacey_mixing_index",
         "Lacey mixing index (-)",
-    ),
-    (
-        "packing",
-        "metric_core_solid_fraction",
-        "core solid fraction (-)",
     ),
 ];
 const MAX_SERIES: usize = 8;
@@ -798,6 +798,7 @@ fn scene_series(fig_dir: &Path, r: &Runs, steps: &DataFrame, out: &mut Figures) 
     }
 }
 
+/// (e) imbalance against time, one run per scheme, rebalances marked.
 fn imbalance(
     fig_dir: &Path,
     r: &Runs,
