@@ -806,7 +806,17 @@ fn imbalance(
     events: Option<&DataFrame>,
     out: &mut Figures,
 ) {
-    if steps.height() == 0 {
+    // Imbalance needs ranks to be imbalanced: not for one-rank studies (speed against error),
+    // nor without a scheme to name the figure by.
+    // (`ranks` is the summary's rank count, `balance_ranks` the parameter.)
+    let ranks = if has(r.df, "ranks") {
+        r.num("ranks")
+    } else {
+        r.num("balance_ranks")
+    };
+    let one_rank =
+        ranks.iter().any(|x| x.is_some()) && ranks.iter().all(|x| x.is_none_or(|v| v <= 1.0));
+    if steps.height() == 0 || !has(r.df, "balance_scheme") || one_rank {
         return;
     }
     let (Some(sid), Some(st)) = (text(steps, "run_id"), num(steps, "time")) else {
