@@ -94,7 +94,7 @@ fn synthetic_experiment(dir: &Path) {
                                         * (1.0 + 0.2 * noise(k));
                                     let lb = lb_calls as f64 * call_s;
                                     let sim = p * 1e-4 / ranks as f64
-                                        * (1.0 + 0.3 * (alpha as f64).log10().abs())
+                                        * (1.0 + 0.3 * alpha.log10().abs())
                                         * if weight == "linear" { 1.0 } else { 1.1 }
                                         * if scheme == "none" { 1.3 } else { 1.0 }
                                         * (1.0 + 0.1 * noise(k + 7));
@@ -103,7 +103,7 @@ fn synthetic_experiment(dir: &Path) {
                                     );
                                     let mut r = Row::default();
                                     r.str("run_id", &id);
-                                    r.str("config_id", format!("cfg{}", (k + 1) / 2));
+                                    r.str("config_id", format!("cfg{}", k.div_ceil(2)));
                                     r.str("experiment", "synthetic");
                                     r.str("matrix", "main");
                                     r.str("case", "packing");

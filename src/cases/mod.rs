@@ -22,38 +22,20 @@ pub fn contact_metrics(
     frames: &[crate::dem::walls::WallFrame],
 ) -> Metrics {
     let p = &store.p;
-    let c = &store.contacts;
     let mut sum = 0.0;
     let mut max: f64 = 0.0;
     let mut n = 0usize;
     let mut pp = 0usize;
-    for &(a, b) in &c.pairs {
-        let (a, b) = (a as usize, b as usize);
-        let rs = p.radius[a] + p.radius[b];
-        let d = rs - (p.pos[b] - p.pos[a]).norm();
-        if d > 0.0 {
-            let r = d / rs;
-            sum += r;
-            max = max.max(r);
-            n += 1;
-            pp += 1;
-        }
+    for (_, _, r) in store.pair_overlaps().filter(|o| o.2 > 0.0) {
+        sum += r;
+        max = max.max(r);
+        n += 1;
+        pp += 1;
     }
-    for i in 0..p.n_owned {
-        for k in c.wall_start.get(i).copied().unwrap_or(0) as usize
-            ..c.wall_start.get(i + 1).copied().unwrap_or(0) as usize
-        {
-            let w = c.wall[k] as usize;
-            if !frames[w].active {
-                continue; // a removed stopper touches nothing
-            }
-            if let Some(wc) = walls[w].contact(&frames[w], &p.pos[i], p.radius[i]) {
-                let r = wc.delta_n / (2.0 * p.radius[i]);
-                sum += r;
-                max = max.max(r);
-                n += 1;
-            }
-        }
+    for (_, _, r) in store.wall_overlaps(walls, frames) {
+        sum += r;
+        max = max.max(r);
+        n += 1;
     }
     let mut m = Metrics::new();
     m.insert(

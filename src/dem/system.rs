@@ -144,8 +144,41 @@ pub struct Store {
 }
 
 impl Store {
+    /// Overlap over the contact's diameter sum, ra + rb, of every listed pair, as
+    /// (slot a, slot b, ratio): negative for a listed pair that is apart.
+    pub fn pair_overlaps(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        let p = &self.p;
+        self.contacts.pairs.iter().map(move |&(a, b)| {
+            let (a, b) = (a as usize, b as usize);
+            let rs = p.radius[a] + p.radius[b];
+            (a, b, (rs - (p.pos[b] - p.pos[a]).norm()) / rs)
+        })
+    }
+
+    /// Overlap over the diameter of every touching contact of an owned particle with an
+    /// active wall of its list, as (slot, wall index, ratio).
+    pub fn wall_overlaps<'a>(
+        &'a self,
+        walls: &'a [Wall],
+        frames: &'a [WallFrame],
+    ) -> impl Iterator<Item = (usize, usize, f64)> + 'a {
+        let (p, c) = (&self.p, &self.contacts);
+        (0..p.n_owned).flat_map(move |i| {
+            let rows = c.wall_start.get(i).copied().unwrap_or(0) as usize
+                ..c.wall_start.get(i + 1).copied().unwrap_or(0) as usize;
+            rows.filter_map(move |k| {
+                let w = c.wall[k] as usize;
+                // A removed stopper touches nothing.
+                let wc = frames[w]
+                    .active
+                    .then(|| walls[w].contact(&frames[w], &p.pos[i], p.radius[i]))??;
+                Some((i, w, wc.delta_n / (2.0 * p.radius[i])))
+            })
+        })
+    }
+
     /// The deepest contact of the store as a `Penetration` error (what a positive
-    /// `KickCheck::deep` reports): scans the listed pairs and wall contacts.
+    /// `KickCheck::deep` reports).
     pub fn penetration(
         &self,
         phys: &Physics,
@@ -154,32 +187,19 @@ impl Store {
         time: f64,
     ) -> NumericalError {
         let p = &self.p;
-        let c = &self.contacts;
         let (mut worst, mut ids, mut with) = (f64::NEG_INFINITY, Vec::new(), String::new());
-        for &(a, b) in &c.pairs {
-            let (a, b) = (a as usize, b as usize);
-            let rs = p.radius[a] + p.radius[b];
-            let r = (rs - (p.pos[b] - p.pos[a]).norm()) / rs;
+        for (a, b, r) in self.pair_overlaps() {
             if r > worst {
                 worst = r;
                 ids = vec![p.id[a], p.id[b]];
                 with = format!("particle {}", p.id[b]);
             }
         }
-        for i in 0..p.n_owned {
-            for k in c.wall_start[i] as usize..c.wall_start[i + 1] as usize {
-                let w = c.wall[k] as usize;
-                if !frames[w].active {
-                    continue;
-                }
-                if let Some(wc) = phys.walls[w].contact(&frames[w], &p.pos[i], p.radius[i]) {
-                    let r = wc.delta_n / (2.0 * p.radius[i]);
-                    if r > worst {
-                        worst = r;
-                        ids = vec![p.id[i]];
-                        with = format!("wall {} ({})", w, phys.walls[w].name);
-                    }
-                }
+        for (i, w, r) in self.wall_overlaps(&phys.walls, frames) {
+            if r > worst {
+                worst = r;
+                ids = vec![p.id[i]];
+                with = format!("wall {} ({})", w, phys.walls[w].name);
             }
         }
         NumericalError {

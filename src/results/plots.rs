@@ -197,6 +197,8 @@ fn rgb(c: (u8, u8, u8)) -> RGBColor {
 }
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// An x-y chart on the bitmap backend.
+type XyChart<'a, 'b, X, Y> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, Y>>;
 
 /// The house legend box (white, translucent, grey border) at `pos`.
 fn draw_legend<'b: 'a, 'a, CT: CoordTranslate>(
@@ -220,9 +222,7 @@ fn xy_chart<'a, 'b, X, Y>(
     labels: &Labels,
     x: X,
     y: Y,
-) -> anyhow::Result<
-    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X::CoordDescType, Y::CoordDescType>>,
->
+) -> anyhow::Result<XyChart<'a, 'b, X::CoordDescType, Y::CoordDescType>>
 where
     X: AsRangedCoord<Value = f64>,
     Y: AsRangedCoord<Value = f64>,
