@@ -10,6 +10,7 @@ pub mod cases;
 pub mod config;
 pub mod dem;
 pub mod domain;
+pub mod output;
 pub mod results;
 pub mod runner;
 pub mod sim;

@@ -18,8 +18,9 @@ use crate::dem::insertion::InsertionPlan;
 use crate::dem::neighbour::{CellGrid, HistoryRows};
 use crate::dem::{NumericalError, ParticleState, Particles, Store, V3};
 use crate::domain::{Decomposition, Domain, InProcess, Transport};
-use crate::results::vtk::{atomic_write, VtuSeries};
-use crate::util::{peak_memory_bytes, Digest};
+use crate::output::vtk::VtuSeries;
+use crate::util::atomic_write;
+use crate::util::{peak_memory_bytes, steps_in, Digest};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::io::IsTerminal;
@@ -254,7 +255,7 @@ impl Inserter {
         self.plans.iter().any(|(plan, next, done)| {
             *done < plan.count
                 && *next < plan.batches() + 1000
-                && (plan.batch_time(*next) / dt - 1e-9).ceil().max(0.0) as u64 <= step
+                && crate::util::steps_in(plan.batch_time(*next), dt) <= step
         })
     }
 
@@ -270,7 +271,7 @@ impl Inserter {
         let mut occ: Vec<(V3, f64)> = occupied.to_vec();
         for (plan, next, done) in &mut self.plans {
             while *done < plan.count && *next < plan.batches() + 1000 {
-                let at = (plan.batch_time(*next) / dt - 1e-9).ceil().max(0.0) as u64;
+                let at = crate::util::steps_in(plan.batch_time(*next), dt);
                 if at > step {
                     break;
                 }
@@ -920,12 +921,12 @@ pub fn run_with<T: Transport>(
 ) -> Result<SimOutcome, SimError> {
     let start = Instant::now();
     let dt = scene.phys.dt;
-    let total = (scene.end_time / dt).round() as u64;
+    let total = steps_in(scene.end_time, dt);
     let root = transport.hosted().start == 0;
     let mut sim = Simulation::with_transport(scene, transport, threads)?;
-    let sample_every = ((scene.output.every / dt).round() as u64).max(1);
+    let sample_every = steps_in(scene.output.every, dt).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
-    let vtu_every = ((scene.output.vtu_every / dt).round() as u64).max(1);
+    let vtu_every = steps_in(scene.output.vtu_every, dt).max(1);
     let mut vtu = if vtu_on && root {
         Some(VtuSeries::new(Path::new(&scene.output.dir), &scene.name).map_err(SimError::Io)?)
     } else {

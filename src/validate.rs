@@ -294,7 +294,7 @@ fn free_fall_case(rows: &mut Vec<Row>) {
     let (dt, t, z0) = (1e-6, 0.05, 0.04);
     let body = particle([0.0, 0.0, z0], [0.0; 3], [0.0; 3]);
     let mut sys = scene(&body, dt, t, -9.81, &material(0.5, 0.3, 0.0));
-    for _ in 0..(t / dt).round() as u64 {
+    for _ in 0..crate::util::steps_in(t, dt) {
         sys.step().expect("finite");
     }
     rows.push(rel(

@@ -185,7 +185,7 @@ impl Balancer {
         };
         // Rounded to whole steps; a balance at step 0 is the initial decomposition, so the
         // earliest rebalance is step 1.
-        let steps = |t: f64| ((t / dt).round() as u64).max(1);
+        let steps = |t: f64| crate::util::steps_in(t, dt).max(1);
         let (at_step, every_steps) = match scheme {
             Scheme::None => (u64::MAX, u64::MAX),
             Scheme::Once { at } => (steps(at), u64::MAX),

@@ -1,5 +1,5 @@
-//! Output: the Parquet tables (per-run parts, merged tables), provenance, the report, and VTK
-//! files for ParaView.
+//! Results: the Parquet tables (per-run parts, merged tables), provenance, the report and its
+//! figures.
 
 pub mod accuracy;
 pub mod figures;
@@ -7,4 +7,3 @@ pub mod plots;
 pub mod provenance;
 pub mod report;
 pub mod tables;
-pub mod vtk;

@@ -13,7 +13,7 @@
 //! - [`particles_by_rank`]: a 2D scatter coloured by rank, equal aspect ratio.
 //! - [`pareto_chart`]: a scatter with its Pareto front joined and annotated.
 
-use crate::results::vtk::atomic_write;
+use crate::util::atomic_write;
 use plotters::coord::ranged1d::{
     AsRangedCoord, KeyPointHint, NoDefaultFormatting, Ranged, ValueFormatter,
 };

@@ -43,7 +43,7 @@ pub fn report(dir: &Path) -> anyhow::Result<String> {
     );
     let runs = read_parquet(&path)?;
     let md = render(dir, &runs)?;
-    crate::results::vtk::atomic_write(&dir.join("report.md"), md.as_bytes())
+    crate::util::atomic_write(&dir.join("report.md"), md.as_bytes())
         .context("writing report.md")?;
     Ok(md)
 }
@@ -83,7 +83,7 @@ pub(crate) fn param_columns(df: &DataFrame) -> Vec<String> {
     for p in distinct(df, "params") {
         if let Ok(serde_json::Value::Object(m)) = serde_json::from_str::<serde_json::Value>(&p) {
             for k in m.keys() {
-                let c = crate::runner::exec::column_name(k);
+                let c = crate::util::text::column_name(k);
                 if !keys.contains(&c) {
                     keys.push(c);
                 }

@@ -20,7 +20,7 @@
 //! except `metrics`, whose entries become `metric_<name>`. Every file is written under a
 //! temporary name and renamed, so no reader ever sees half a file.
 
-use crate::results::vtk::atomic_write;
+use crate::util::atomic_write;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -71,7 +71,7 @@ impl From<&toml::Value> for Cell {
             toml::Value::Float(f) => Cell::Float(*f),
             toml::Value::Boolean(b) => Cell::Bool(*b),
             toml::Value::Datetime(d) => Cell::Str(d.to_string()),
-            other => Cell::Str(crate::runner::identity::canonical_json(other)),
+            other => Cell::Str(crate::util::text::canonical_json(other)),
         }
     }
 }

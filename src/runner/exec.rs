@@ -9,7 +9,8 @@ use super::progress::Reporter;
 use super::spec::{lookup, Experiment, Plan, RunSpec};
 use crate::results::provenance::{utc_now, Provenance};
 use crate::results::tables::{self, frame, lb_event_schema, Cell, Merged, Row};
-use crate::results::vtk::atomic_write;
+use crate::util::atomic_write;
+use crate::util::text::column_name;
 use crate::sim::{self, SimOptions, SimOutcome};
 use anyhow::Context;
 use std::path::Path;
@@ -50,11 +51,6 @@ impl ExecOutcome {
     pub fn all_passed(&self) -> bool {
         self.failed.is_empty() && self.not_run == 0
     }
-}
-
-/// The column name of a dotted parameter key: dots become underscores.
-pub fn column_name(key: &str) -> String {
-    key.replace('.', "_")
 }
 
 /// The balancing events of a run as serialized records (flattened like every record, so a new
@@ -122,7 +118,7 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
                 let Some(spec) = todo.get(i) else { break };
                 started.fetch_add(1, Ordering::SeqCst);
                 let label = spec.label();
-                let steps = (spec.scene.end_time / spec.scene.phys.dt).round() as u64;
+                let steps = crate::util::steps_in(spec.scene.end_time, spec.scene.phys.dt);
                 let line = reporter.run_started(&spec.id, &label, steps);
                 let t = Instant::now();
                 let result = run_one(exp, plan, spec, &prov, opts.jobs);

@@ -13,7 +13,7 @@
 
 use super::spec::{Experiment, Plan, RunSpec};
 use crate::results::tables;
-use crate::results::vtk::atomic_write;
+use crate::util::atomic_write;
 use anyhow::{bail, ensure, Context, Result};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

@@ -39,7 +39,8 @@
 //! - `output` (default `results/<name>`) is relative to the current directory.
 //! - Every run's scene is loaded and validated by `plan` before anything runs.
 
-use super::identity::{canonical_json, run_id};
+use super::identity::run_id;
+use crate::util::text::canonical_json;
 use crate::config::{self, overrides, ConfigError, Scene};
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap, HashSet};

@@ -1,5 +1,15 @@
-//! Small shared helpers with no physics in them: a seeded random generator, the state digest,
-//! and process measurements (thread CPU time, peak memory).
+//! Small shared helpers with no physics in them, which every room may use (the bottom floor:
+//! it imports nothing of the crate): a seeded random generator, the state digest, process
+//! measurements (thread CPU time, peak memory), atomic file writes (`files`), canonical text of
+//! values and column names (`text`) and the one rule that turns simulated time into steps
+//! (`time`).
+
+pub mod files;
+pub mod text;
+pub mod time;
+
+pub use files::atomic_write;
+pub use time::steps_in;
 
 /// SplitMix64: tiny, seedable and good enough for jittering lattices. A run must be a pure
 /// function of its seed, so nothing here reads the clock or the OS.

@@ -3,7 +3,7 @@
 
 use crate::dem::Particles;
 use std::fmt::Write as _;
-use std::io::Write;
+use crate::util::atomic_write;
 use std::path::{Path, PathBuf};
 
 /// A series of frames in one folder.
@@ -44,20 +44,6 @@ impl VtuSeries {
         s.push_str("  </Collection>\n</VTKFile>\n");
         atomic_write(&self.dir.join(format!("{}.pvd", self.stem)), s.as_bytes())
     }
-}
-
-/// Writes a file under a temporary name, then renames it: a reader never sees half a file.
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
 }
 
 /// One VTU file of the owned particles of every store, sorted by nothing: ParaView needs none.
