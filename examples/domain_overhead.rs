@@ -57,7 +57,7 @@ fn main() {
         let cpu = thread_cpu_time() - t0;
         (
             cpu,
-            sim.rank_cpu_s,
+            sim.ledger.rank_cpu_s,
             sim.modelled_s(),
             sim.digest(),
             sim.lb_events.len(),

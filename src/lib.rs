@@ -1,9 +1,11 @@
 //! dembal: a laboratory for load balancing in parallel DEM simulations.
 //!
-//! The rooms (see ARCHITECTURE.md): `config` reads and validates files, `dem` is physics only,
-//! `cases` builds scenes, `domain` splits a scene over ranks, `balance` decides when and how to
-//! repartition, `runner` expands experiment matrices and runs them, `results` writes tables and
-//! output files.
+//! The rooms (see ARCHITECTURE.md for the code map and the floors they stand on; a room
+//! imports only rooms below it): `util` small shared helpers; `dem` physics only; `cases` the
+//! scene metrics of each case; `balance` when and how to repartition; `domain` a scene split
+//! over ranks; `config` reads and validates scene files; `results` Parquet tables, reports
+//! and figures; `output` VTK files and pictures of a run; `sim` drives one scene; `validate`
+//! the physics verification suite; `runner` expands experiment matrices and runs them.
 
 pub mod balance;
 pub mod cases;

@@ -1,5 +1,6 @@
 //! The one integration test binary: every test module links once.
 
+mod architecture;
 mod balance_input;
 mod hard_cases;
 mod invariance;

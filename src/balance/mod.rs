@@ -3,7 +3,11 @@
 //!
 //! This module knows cells, particle counts per cell and weights; it never sees particles,
 //! their physics or the ranks' stores. The domain layer counts particles per cell and applies
-//! the assignment returned here; the driver (`sim`) glues the two and records `LbEvent`s.
+//! the assignment returned here. The whole decision of a step is one call,
+//! `Balancer::rebalance`: is the scheme due, do the loads call for it, the new assignment and
+//! the `LbEvent` describing it. The driver (`sim`) only installs the owners and completes the
+//! event with what the ranks measured (migration, rebuild); a replay of recorded cell counts
+//! makes the same call without any particles.
 //!
 //! Weights follow Golshan & Blais (2022), eqs. (1)-(2): W_c = alpha n_p + beta (linear) or
 //! W_c = alpha n_p^2 + beta (quadratic), with n_p the particles in cell c. A rank's load L is
@@ -116,6 +120,19 @@ pub fn imbalance(loads: &[f64]) -> f64 {
     }
 }
 
+/// (L_max - L_min) / L_avg of per-rank loads (0 when everything is zero): the dynamic
+/// scheme's measure, reported for every rebalance.
+pub fn spread(loads: &[f64]) -> f64 {
+    let max = loads.iter().copied().fold(0.0, f64::max);
+    let min = loads.iter().copied().fold(f64::INFINITY, f64::min);
+    let avg = loads.iter().sum::<f64>() / loads.len().max(1) as f64;
+    if avg > 0.0 {
+        (max - min) / avg
+    } else {
+        0.0
+    }
+}
+
 /// Summed cell weights of each rank under `owner`.
 pub fn rank_loads(owner: &[u32], weights: &[f64], ranks: usize) -> Vec<f64> {
     let mut l = vec![0.0; ranks];
@@ -147,6 +164,13 @@ pub struct LbEvent {
     pub migration_s: f64,
     /// Slowest rank's CPU time building ghosts and neighbour lists after the migration.
     pub rebuild_s: f64,
+}
+
+/// A rebalance decided by `Balancer::rebalance`: the new owner of every cell and its event.
+#[derive(Clone, Debug)]
+pub struct Rebalance {
+    pub owner: Vec<u32>,
+    pub event: LbEvent,
 }
 
 /// The balancer: a scheme, a weight model and a partitioner over a fixed grid of cells.
@@ -228,6 +252,49 @@ impl Balancer {
             }
             (Due::Check, _) => None,
         }
+    }
+
+    /// The balancing decision of `step`, whole: whether the scheme is due, whether the
+    /// per-rank loads under `owner` (the current assignment) call for a rebalance, and if so
+    /// the new assignment and its event. `counts` are the particles per cell now. The event's
+    /// `partition_s` is the wall time of this call (weights, loads, partitioner); migration
+    /// and rebuild are the caller's to fill in once the ranks have done them.
+    pub fn rebalance(
+        &self,
+        step: u64,
+        time: f64,
+        counts: &[u32],
+        owner: &[u32],
+    ) -> Result<Option<Rebalance>, PartitionError> {
+        let Some(due) = self.due(step) else {
+            return Ok(None);
+        };
+        let t0 = std::time::Instant::now();
+        let weights = self.weights.cells(counts);
+        let loads = rank_loads(owner, &weights, self.ranks);
+        let Some(reason) = self.decide(due, &loads) else {
+            return Ok(None);
+        };
+        let (new_owner, _info) = self.partition(&weights, Some(owner))?;
+        let after = rank_loads(&new_owner, &weights, self.ranks);
+        let moved_cells = owner.iter().zip(&new_owner).filter(|(a, b)| a != b).count() as u64;
+        let event = LbEvent {
+            step,
+            time,
+            reason: reason.to_string(),
+            imbalance_before: imbalance(&loads),
+            imbalance_after: imbalance(&after),
+            spread_before: spread(&loads),
+            migrated_particles: 0,
+            moved_cells,
+            partition_s: t0.elapsed().as_secs_f64(),
+            migration_s: 0.0,
+            rebuild_s: 0.0,
+        };
+        Ok(Some(Rebalance {
+            owner: new_owner,
+            event,
+        }))
     }
 
     /// The paper's "no balancing" baseline: cells split evenly by count (unit weights).

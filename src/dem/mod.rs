@@ -2,6 +2,7 @@
 //! law, walls, the integrator, neighbour search with contact history, insertion and the
 //! time-step limits. Nothing here knows about ranks, files or experiments.
 
+pub mod check;
 pub mod contact;
 pub mod forces;
 pub mod insertion;

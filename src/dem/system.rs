@@ -9,6 +9,7 @@
 //! forces ; kick(dt/2) ; check (NaN, runaway speed)
 //! ```
 
+use super::check::{most_energetic, Verdict};
 use super::contact::{
     ConstantRolling, DynRolling, EpsdRolling, HistoryTangential, NoRolling, NoTangential,
     Tangential, ViscousRolling,
@@ -330,14 +331,7 @@ impl Store {
     }
 
     /// Finds the owned particles behind a failed check.
-    pub fn trouble(
-        &self,
-        step: u64,
-        time: f64,
-        vmax2: f64,
-        limit: f64,
-        energy_bound: f64,
-    ) -> NumericalError {
+    pub fn trouble(&self, step: u64, time: f64, vmax2: f64, limit: f64) -> NumericalError {
         let p = &self.p;
         let finite = |i: usize| {
             p.pos[i]
@@ -367,30 +361,11 @@ impl Store {
             .filter(|&(v2, _)| v2 > limit * limit)
             .collect();
         fast.sort_by(|a, b| b.0.total_cmp(&a.0));
-        if fast.is_empty() {
-            // No single particle is over the speed limit: the energy bound tripped. Name the
-            // particles carrying the most kinetic energy.
-            let ke = kinetic_energy(p);
-            let mass: f64 = p.mass[..p.n_owned].iter().sum();
-            let mut by_energy: Vec<(f64, u64)> = (0..p.n_owned)
-                .map(|i| (p.mass[i] * speed2(i), p.id[i]))
-                .collect();
-            by_energy.sort_by(|a, b| b.0.total_cmp(&a.0));
-            return NumericalError {
-                step,
-                time,
-                kind: TroubleKind::Energy {
-                    kinetic: ke,
-                    bound: energy_bound * mass,
-                },
-                particles: by_energy.iter().map(|x| x.1).take(16).collect(),
-            };
-        }
         NumericalError {
             step,
             time,
             kind: TroubleKind::Runaway {
-                speed: fast[0].0.sqrt(),
+                speed: fast.first().map_or(vmax2, |f| f.0).sqrt(),
                 limit,
             },
             particles: fast.iter().map(|x| x.1).take(16).collect(),
@@ -496,34 +471,28 @@ impl DemSystem {
         self.frames = phys.frames(self.time);
         self.wall_travel += phys.wall_step_travel();
         let mut info = StepInfo::default();
-        if self.dirty || d2.sqrt() + self.wall_travel > 0.5 * phys.skin {
+        if phys.rebuild_needed(self.dirty, d2, self.wall_travel) {
             let hist = self.store.contacts.export_history(&self.store.p);
             info.build = self.rebuild(hist);
             info.rebuilt = true;
         }
         let (forces, k) = self.store.forces_kick(&self.phys, &self.frames);
         info.forces = forces;
-        let vmax2 = if k.kinetic > self.phys.energy_per_mass * k.mass {
-            f64::INFINITY
-        } else {
-            k.vmax2
-        };
-        let limit = self.phys.max_speed;
-        if vmax2.is_nan() || vmax2 > limit * limit {
-            return Err(self.store.trouble(
-                self.step,
-                self.time,
-                vmax2,
-                limit,
-                self.phys.energy_per_mass,
-            ));
+        let (phys, step, time) = (&self.phys, self.step, self.time);
+        match k.verdict(phys) {
+            Verdict::Fine => Ok(info),
+            Verdict::Speed => Err(self.store.trouble(step, time, k.vmax2, phys.max_speed)),
+            Verdict::Energy => Err(NumericalError {
+                step,
+                time,
+                kind: TroubleKind::Energy {
+                    kinetic: k.kinetic,
+                    bound: phys.energy_per_mass * k.mass,
+                },
+                particles: most_energetic(&[&self.store.p]),
+            }),
+            Verdict::Penetration => Err(self.store.penetration(phys, &self.frames, step, time)),
         }
-        if k.deep > 0.0 {
-            return Err(self
-                .store
-                .penetration(&self.phys, &self.frames, self.step, self.time));
-        }
-        Ok(info)
     }
 
     pub fn kinetic_energy(&self) -> f64 {

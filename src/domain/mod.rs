@@ -37,6 +37,8 @@ pub mod wire;
 pub use rank::{Rank, RankWork};
 pub use transport::{Envelope, InProcess, Transport};
 
+use crate::dem::check::{most_energetic, Verdict};
+use crate::dem::integrate::KickCheck;
 use crate::dem::neighbour::{CellGrid, ParticleHistory};
 use crate::dem::walls::WallFrame;
 use crate::dem::{NumericalError, ParticleState, Particles, Physics, V3};
@@ -329,7 +331,7 @@ impl<T: Transport> Domain<T> {
         });
         let d2: Vec<f64> = self.ranks.iter().map(|r| r.d2).collect();
         let d2 = self.transport.max(&d2);
-        self.rebuild_due = dirty || d2.sqrt() + self.wall_travel > 0.5 * self.phys.skin;
+        self.rebuild_due = self.phys.rebuild_needed(dirty, d2, self.wall_travel);
     }
 
     /// Particle counts per background cell over all ranks (positions of now). Each rank's
@@ -376,56 +378,34 @@ impl<T: Transport> Domain<T> {
             self.exchange();
         }
         self.final_phase(built, true);
-        let limit = self.phys.max_speed;
-        // NaN must win the reduction: it is mapped to infinity, which fails the check.
-        let v: Vec<f64> = self
-            .ranks
-            .iter()
-            .map(|r| {
-                if r.vmax2.is_nan() {
-                    f64::INFINITY
-                } else {
-                    r.vmax2
-                }
-            })
-            .collect();
-        // One allgather of (vmax2, kinetic, mass, deep) per rank instead of four reductions (under
-        // MPI each collective is a synchronisation), folded in rank order exactly as `max` and
-        // `sum` fold: the same bits as the three reductions.
+        // One allgather of each rank's check figures instead of four reductions (under MPI
+        // each collective is a synchronisation), folded in rank order: every process reaches
+        // the same verdict.
         let local: Vec<Vec<u8>> = self
             .ranks
             .iter()
-            .zip(&v)
-            .map(|(r, &v2)| {
-                [v2, r.kinetic, r.mass, r.deep]
+            .map(|r| {
+                [r.vmax2, r.kinetic, r.mass, r.deep]
                     .iter()
                     .flat_map(|x| x.to_le_bytes())
                     .collect()
             })
             .collect();
-        let all: Vec<[f64; 4]> = self
-            .transport
-            .allgather(local)
-            .iter()
-            .map(|b| {
-                let mut rd = Reader::new(b);
-                [rd.f64(), rd.f64(), rd.f64(), rd.f64()]
-            })
-            .collect();
-        let vmax2 = all.iter().map(|x| x[0]).fold(f64::NEG_INFINITY, f64::max);
-        let ke: f64 = all.iter().map(|x| x[1]).sum();
-        let mass: f64 = all.iter().map(|x| x[2]).sum();
-        // (NaN was mapped to infinity above, so a plain comparison catches it.)
-        if vmax2 > limit * limit {
-            return Err(self.trouble(limit, vmax2));
+        let check = KickCheck::fold(self.transport.allgather(local).iter().map(|b| {
+            let mut rd = Reader::new(b);
+            KickCheck {
+                vmax2: rd.f64(),
+                kinetic: rd.f64(),
+                mass: rd.f64(),
+                deep: rd.f64(),
+            }
+        }));
+        match check.verdict(&self.phys) {
+            Verdict::Fine => Ok(info),
+            Verdict::Speed => Err(self.trouble(self.phys.max_speed, check.vmax2)),
+            Verdict::Energy => Err(self.energy_trouble(check.kinetic, check.mass)),
+            Verdict::Penetration => Err(self.penetration_trouble()),
         }
-        if ke > self.phys.energy_per_mass * mass {
-            return Err(self.energy_trouble(ke, mass));
-        }
-        if all.iter().any(|x| x[3] > 0.0) {
-            return Err(self.penetration_trouble());
-        }
-        Ok(info)
     }
 
     /// Some rank saw a particle passing through another or a wall: the deepest contact of the
@@ -457,18 +437,9 @@ impl<T: Transport> Domain<T> {
             })
     }
 
-    /// The global kinetic energy is over its bound: name the particles carrying the most.
+    /// The global kinetic energy is over its bound: name the particles carrying the most
+    /// (of the ranks hosted here).
     fn energy_trouble(&self, ke: f64, mass: f64) -> NumericalError {
-        let mut by_energy: Vec<(f64, u64)> = Vec::new();
-        for r in &self.ranks {
-            let p = &r.store.p;
-            for i in 0..p.n_owned {
-                let s2 =
-                    p.vel[i].norm_squared() + p.omega[i].norm_squared() * p.radius[i] * p.radius[i];
-                by_energy.push((p.mass[i] * s2, p.id[i]));
-            }
-        }
-        by_energy.sort_by(|a, b| b.0.total_cmp(&a.0));
         NumericalError {
             step: self.step,
             time: self.time,
@@ -476,7 +447,7 @@ impl<T: Transport> Domain<T> {
                 kinetic: ke,
                 bound: self.phys.energy_per_mass * mass,
             },
-            particles: by_energy.iter().map(|x| x.1).take(16).collect(),
+            particles: most_energetic(&self.stores()),
         }
     }
 
@@ -486,15 +457,7 @@ impl<T: Transport> Domain<T> {
             .ranks
             .iter()
             .filter(|r| r.vmax2.is_nan() || r.vmax2 > limit * limit)
-            .map(|r| {
-                r.store.trouble(
-                    self.step,
-                    self.time,
-                    r.vmax2,
-                    limit,
-                    self.phys.energy_per_mass,
-                )
-            })
+            .map(|r| r.store.trouble(self.step, self.time, r.vmax2, limit))
             .collect();
         if errs.is_empty() {
             // The failing rank is in another process (MPI): it names the particles; here

@@ -3,4 +3,6 @@
 //! series with its `.pvd`) and pictures of the particles coloured by owning rank. The tables
 //! of results are `results`'; this room only draws the state of one run.
 
+pub mod grid;
+pub mod pictures;
 pub mod vtk;

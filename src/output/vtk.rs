@@ -1,39 +1,39 @@
 //! VTK XML output that ParaView opens: one `.vtu` (unstructured grid of vertex cells) per frame
-//! with the particle fields, and a `.pvd` collection listing the frames with their times.
+//! with the particle fields, and the `.pvd` collection (shared by every series) listing the
+//! frames with their times.
 
 use crate::dem::Particles;
-use std::fmt::Write as _;
 use crate::util::atomic_write;
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// A series of frames in one folder.
-pub struct VtuSeries {
-    dir: PathBuf,
-    stem: String,
+/// A `.pvd` collection: the frames of one series with their times, rewritten (atomically)
+/// after every frame so ParaView can open a run that is still going or was stopped.
+pub struct Pvd {
+    path: PathBuf,
     frames: Vec<(f64, String)>,
 }
 
-impl VtuSeries {
-    pub fn new(dir: &Path, stem: &str) -> std::io::Result<Self> {
-        std::fs::create_dir_all(dir)?;
-        Ok(VtuSeries {
-            dir: dir.to_path_buf(),
-            stem: stem.to_string(),
+impl Pvd {
+    pub fn new(path: PathBuf) -> Self {
+        Pvd {
+            path,
             frames: Vec::new(),
-        })
+        }
     }
 
-    /// Writes the owned particles of `stores` (a rank field gives the store index) at `time`.
-    pub fn write(&mut self, time: f64, stores: &[&Particles]) -> std::io::Result<PathBuf> {
-        let name = format!("{}_{:05}.vtu", self.stem, self.frames.len());
-        let path = self.dir.join(&name);
-        write_vtu(&path, stores)?;
-        self.frames.push((time, name));
-        self.write_pvd()?;
-        Ok(path)
+    /// Frames listed so far.
+    pub fn len(&self) -> usize {
+        self.frames.len()
     }
 
-    fn write_pvd(&self) -> std::io::Result<()> {
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Lists `file` (a name in the collection's folder) at `time` and rewrites the collection.
+    pub fn push(&mut self, time: f64, file: String) -> std::io::Result<()> {
+        self.frames.push((time, file));
         let mut s = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n  <Collection>\n");
         for (t, f) in &self.frames {
             let _ = writeln!(
@@ -42,7 +42,34 @@ impl VtuSeries {
             );
         }
         s.push_str("  </Collection>\n</VTKFile>\n");
-        atomic_write(&self.dir.join(format!("{}.pvd", self.stem)), s.as_bytes())
+        atomic_write(&self.path, s.as_bytes())
+    }
+}
+
+/// A series of particle frames in one folder.
+pub struct VtuSeries {
+    dir: PathBuf,
+    stem: String,
+    pvd: Pvd,
+}
+
+impl VtuSeries {
+    pub fn new(dir: &Path, stem: &str) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        Ok(VtuSeries {
+            dir: dir.to_path_buf(),
+            stem: stem.to_string(),
+            pvd: Pvd::new(dir.join(format!("{stem}.pvd"))),
+        })
+    }
+
+    /// Writes the owned particles of `stores` (a rank field gives the store index) at `time`.
+    pub fn write(&mut self, time: f64, stores: &[&Particles]) -> std::io::Result<PathBuf> {
+        let name = format!("{}_{:05}.vtu", self.stem, self.pvd.len());
+        let path = self.dir.join(&name);
+        write_vtu(&path, stores)?;
+        self.pvd.push(time, name)?;
+        Ok(path)
     }
 }
 

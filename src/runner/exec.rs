@@ -5,13 +5,13 @@
 //! `failed/<id>.json` (its error and parameters), is never a row of the tables and is tried
 //! again by the next `dembal run`; one failure does not stop the others unless `fail_fast`.
 
-use super::progress::Reporter;
 use super::spec::{lookup, Experiment, Plan, RunSpec};
 use crate::results::provenance::{utc_now, Provenance};
 use crate::results::tables::{self, frame, lb_event_schema, Cell, Merged, Row};
-use crate::util::atomic_write;
-use crate::util::text::column_name;
 use crate::sim::{self, SimOptions, SimOutcome};
+use crate::util::atomic_write;
+use crate::util::progress::Reporter;
+use crate::util::text::column_name;
 use anyhow::Context;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};

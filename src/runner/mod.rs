@@ -1,11 +1,10 @@
 //! The experiment runner: reads experiment files (`spec`), gives every run an id (`identity`),
-//! executes the runs with resume and progress (`exec`, `progress`) and hands the records to
+//! executes the runs with resume and progress (`exec`, with `util::progress`) and hands the records to
 //! `results` for the tables. It knows specs and files, never physics: a scene key is a dotted
 //! path that `config` validates, and a run is one call of `sim::run`.
 
 pub mod exec;
 pub mod identity;
-pub mod progress;
 pub mod slurm;
 pub mod spec;
 

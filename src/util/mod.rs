@@ -1,10 +1,11 @@
 //! Small shared helpers with no physics in them, which every room may use (the bottom floor:
 //! it imports nothing of the crate): a seeded random generator, the state digest, process
 //! measurements (thread CPU time, peak memory), atomic file writes (`files`), canonical text of
-//! values and column names (`text`) and the one rule that turns simulated time into steps
+//! values and column names (`text`), progress on stderr (`progress`) and the one rule that turns simulated time into steps
 //! (`time`).
 
 pub mod files;
+pub mod progress;
 pub mod text;
 pub mod time;
 

@@ -1,14 +1,66 @@
-//! Progress of a matrix on stderr: on a terminal, an indicatif bar for the matrix (runs done,
-//! failed, ETA) and a line per run in flight (its id, parameters, elapsed time); otherwise
-//! plain log lines, one per finished or failed run. Failures are printed when they happen.
-//!
-//! The simulator is run quietly (`SimOptions::quiet`): its own bar would fight with these.
-//! A per-run step counter needs a progress hook in `sim::SimOptions` (proposed to the lead).
+//! Progress on stderr, the one home of it: on a terminal, indicatif bars; otherwise plain log
+//! lines. Two shapes share it: `Steps` for one run (`dembal sim`: steps done, simulated time,
+//! particles, a log line every 10 s off a terminal), and `Reporter` for a matrix (`dembal
+//! run`: runs done, failed, ETA, a line per run in flight; a plain line per finished or
+//! failed run; failures printed when they happen). The runner runs the simulator quietly: a
+//! run's own bar would fight with the matrix's.
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
+
+/// A bar with the house's layout: `{prefix} [elapsed] bar pos/len UNIT {msg} (eta)`.
+fn bar(len: u64, unit: &str, prefix: &str) -> ProgressBar {
+    let b = ProgressBar::new(len);
+    b.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{prefix}} [{{elapsed_precise}}] {{wide_bar}} {{pos}}/{{len}} {unit} {{msg}} (eta {{eta}})"
+        ))
+        .expect("valid template"),
+    );
+    b.set_prefix(prefix.to_string());
+    b
+}
+
+/// Progress of one run: a bar on a terminal, a plain line every 10 s otherwise.
+pub struct Steps {
+    bar: Option<ProgressBar>,
+    plain: bool,
+    last_log: Instant,
+    label: String,
+}
+
+impl Steps {
+    pub fn new(label: &str, total_steps: u64, quiet: bool) -> Self {
+        let tty = std::io::stderr().is_terminal();
+        Steps {
+            bar: (!quiet && tty).then(|| bar(total_steps, "steps", label)),
+            plain: !quiet && !tty,
+            last_log: Instant::now(),
+            label: label.to_string(),
+        }
+    }
+
+    pub fn update(&mut self, step: u64, total: u64, time: f64, particles: usize) {
+        if let Some(b) = &self.bar {
+            b.set_position(step);
+            b.set_message(format!("t = {time:.4} s, {particles} particles"));
+        } else if self.plain && (self.last_log.elapsed().as_secs_f64() > 10.0 || step == total) {
+            self.last_log = Instant::now();
+            eprintln!(
+                "[{}] step {step}/{total}, t = {time:.5} s, {particles} particles",
+                self.label
+            );
+        }
+    }
+
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
 
 pub struct Reporter {
     multi: Option<MultiProgress>,
@@ -29,14 +81,7 @@ impl Reporter {
         let tty = std::io::stderr().is_terminal();
         let (multi, matrix) = if tty && !quiet {
             let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
-            let bar = multi.add(ProgressBar::new(todo));
-            bar.set_style(
-                ProgressStyle::with_template(
-                    "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} runs {msg} (eta {eta})",
-                )
-                .expect("valid template"),
-            );
-            bar.set_prefix("matrix");
+            let bar = multi.add(bar(todo, "runs", "matrix"));
             bar.set_message("0 failed");
             bar.enable_steady_tick(Duration::from_millis(500));
             (Some(multi), Some(bar))

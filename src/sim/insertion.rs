@@ -1,0 +1,76 @@
+//! The insertion schedule of a run: each plan's batches fire at the first step at or after
+//! their time (`util::steps_in`), placed around every particle already in the scene.
+
+use crate::config::Scene;
+use crate::dem::insertion::InsertionPlan;
+use crate::dem::{ParticleState, V3};
+use crate::util::steps_in;
+
+/// Pending insertion batches, in the order they fire.
+pub struct Inserter {
+    plans: Vec<(InsertionPlan, usize, usize)>, // plan, next batch, inserted so far
+    next_id: u64,
+    pub inserted: usize,
+}
+
+impl Inserter {
+    pub fn new(scene: &Scene) -> Self {
+        let next_id = scene.particles.iter().map(|p| p.id + 1).max().unwrap_or(0);
+        Inserter {
+            plans: scene.insertion.iter().map(|p| (p.clone(), 0, 0)).collect(),
+            next_id,
+            inserted: 0,
+        }
+    }
+
+    /// Whether any batch is due at `step`: cheap, so the (many) steps where nothing is
+    /// inserted skip gathering the occupied positions.
+    pub fn is_due(&self, step: u64, dt: f64) -> bool {
+        self.plans.iter().any(|(plan, next, done)| {
+            *done < plan.count
+                && *next < plan.batches() + 1000
+                && steps_in(plan.batch_time(*next), dt) <= step
+        })
+    }
+
+    /// The particles due at `step` (batch times are rounded up to whole steps).
+    pub fn due(
+        &mut self,
+        step: u64,
+        dt: f64,
+        materials: &[crate::dem::material::Material],
+        occupied: &[(V3, f64)],
+    ) -> Result<Vec<ParticleState>, String> {
+        let mut out = Vec::new();
+        let mut occ: Vec<(V3, f64)> = occupied.to_vec();
+        for (plan, next, done) in &mut self.plans {
+            while *done < plan.count && *next < plan.batches() + 1000 {
+                let at = steps_in(plan.batch_time(*next), dt);
+                if at > step {
+                    break;
+                }
+                let want = plan.per_batch.min(plan.count - *done);
+                let placed = plan.place(*next, want, &occ)?;
+                *next += 1;
+                let rho = materials[plan.material as usize].density;
+                for pl in placed {
+                    let mass = rho * 4.0 / 3.0 * std::f64::consts::PI * pl.radius.powi(3);
+                    occ.push((pl.pos, pl.radius));
+                    out.push(ParticleState {
+                        id: self.next_id,
+                        pos: pl.pos,
+                        vel: plan.velocity,
+                        omega: V3::zeros(),
+                        radius: pl.radius,
+                        mass,
+                        material: plan.material,
+                    });
+                    self.next_id += 1;
+                    *done += 1;
+                }
+            }
+        }
+        self.inserted += out.len();
+        Ok(out)
+    }
+}

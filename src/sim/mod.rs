@@ -1,0 +1,68 @@
+//! Running one scene (`dembal sim`): the step loop on R ranks (`domain`) with the balancing
+//! decision (`balance`), the insertion schedule, the work ledger, the sampled time series and
+//! the summary. The physics is in `dem`; this room only drives it. The rooms:
+//!
+//! - `simulation`: the `Simulation` (domain, balancer, inserter, ledger) and one step;
+//! - `insertion`: the insertion schedule (`Inserter`);
+//! - `ledger`: the work accounting; the modelled parallel time is the sum over steps of the
+//!   slowest rank's seconds plus the balancing time;
+//! - `records`: the time series (`StepRecord`) and the summary (`RunSummary`);
+//! - `digest`: the decomposition-independent state digest;
+//! - `frames`: VTU and grid frames and rank pictures of the current state (formats in
+//!   `output`);
+//! - `driver`: `run` and `run_with`, the loop to the end time with sampling, output and
+//!   progress;
+//! - `error`: `SimError`.
+//!
+//! The same driver runs one rank per process under MPI (`run_with` and an `MpiTransport`):
+//! every process runs the whole loop on its own rank, and whatever is global (insertion's
+//! occupied positions, per-rank work figures, kinetic energy, digest, metrics, VTU frames) is
+//! gathered through the transport, so every process computes the same summary and rank 0
+//! writes it. The per-rank figures are then wall-clock seconds (see `Transport::wall_clocks`).
+
+mod digest;
+mod driver;
+mod error;
+mod frames;
+mod insertion;
+mod ledger;
+mod records;
+mod simulation;
+
+pub use crate::balance::LbEvent;
+pub use digest::{state_digest, states_digest};
+pub use driver::{run, run_with};
+pub use error::SimError;
+pub use insertion::Inserter;
+pub use ledger::Ledger;
+pub use records::{RunSummary, StepRecord, MODELLED_NOTE, MPI_NOTE};
+pub use simulation::{Simulation, StepOutcome};
+
+/// Options of one `dembal sim` run.
+#[derive(Clone, Debug, Default)]
+pub struct SimOptions {
+    pub quiet: bool,
+    /// Overrides the scene's `output.vtu`.
+    pub vtu: Option<bool>,
+    /// Simulated times at which to draw the particles coloured by owning rank (PNG in
+    /// `output.dir`, `<scene>_ranks_<time>s.png`), like the paper's figures 7, 9 and 11.
+    pub rank_pictures: Vec<f64>,
+}
+
+pub struct SimOutcome {
+    pub summary: RunSummary,
+    pub steps: Vec<StepRecord>,
+    pub lb_events: Vec<LbEvent>,
+}
+
+/// Threads the virtual ranks run on: `DEMBAL_THREADS` if set, else 1. Only wall-clock speed
+/// depends on it; every rank's work is measured on its own thread's CPU clock. One is the
+/// default because the ranks meet at a barrier a few times per step: on the shared 2-core
+/// machine, packing-10k on 8 ranks took 2.8 s wall on one thread and 8.9 s on two (load 6).
+pub fn rank_threads() -> usize {
+    std::env::var("DEMBAL_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .unwrap_or(1)
+        .max(1)
+}

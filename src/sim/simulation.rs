@@ -1,0 +1,161 @@
+//! The simulation of one scene, stepped: the domain (R ranks), the balancer, the insertion
+//! schedule and the work ledger. A step inserts what is due, lets the balancer decide (one
+//! call, `Balancer::rebalance`), runs the physics on every rank and books the ranks' work.
+//! The step loop around it (sampling, output, progress) is `driver`'s.
+
+use super::insertion::Inserter;
+use super::ledger::{rank_rows, Ledger};
+use super::{rank_threads, LbEvent, SimError};
+use crate::balance::Balancer;
+use crate::config::Scene;
+use crate::dem::neighbour::CellGrid;
+use crate::dem::V3;
+use crate::domain::{Decomposition, Domain, InProcess, Transport};
+use std::time::Instant;
+
+/// What one step did, for tests and drivers.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepOutcome {
+    pub rebuilt: bool,
+    pub balanced: bool,
+    pub migrated: u64,
+}
+
+/// A scene on R virtual ranks (or, with another transport, this process's ranks of R): the
+/// domain, the balancer, the insertion schedule and the work accounting. `driver::run` drives
+/// it to the end; tests step it and compare states.
+pub struct Simulation<'a, T: Transport = InProcess> {
+    pub scene: &'a Scene,
+    pub dom: Domain<T>,
+    pub balancer: Balancer,
+    pub(super) inserter: Inserter,
+    pub lb_events: Vec<LbEvent>,
+    pub ledger: Ledger,
+}
+
+impl<'a> Simulation<'a> {
+    pub fn new(scene: &'a Scene) -> Result<Self, SimError> {
+        Self::with_threads(scene, rank_threads())
+    }
+
+    pub fn with_threads(scene: &'a Scene, threads: usize) -> Result<Self, SimError> {
+        Self::with_transport(scene, InProcess::new(scene.balance.ranks), threads)
+    }
+}
+
+impl<'a, T: Transport> Simulation<'a, T> {
+    /// The scene on `transport`, whose rank count must be `balance.ranks`.
+    pub fn with_transport(
+        scene: &'a Scene,
+        transport: T,
+        threads: usize,
+    ) -> Result<Self, SimError> {
+        let b = &scene.balance;
+        if transport.size() != b.ranks {
+            return Err(SimError::Setup(format!(
+                "balance.ranks = {} but the transport has {} ranks",
+                b.ranks,
+                transport.size()
+            )));
+        }
+        let phys = &scene.phys;
+        let grid = CellGrid::new(phys.bounds.0, phys.bounds.1, b.cell_size);
+        let balancer = Balancer::new(
+            b.scheme,
+            b.weights,
+            &b.partitioner,
+            b.ranks,
+            grid.dims,
+            [grid.origin.x, grid.origin.y, grid.origin.z],
+            grid.size,
+            phys.dt,
+        )
+        .map_err(SimError::Partition)?;
+        let (owner, _) = balancer.initial().map_err(SimError::Partition)?;
+        let decomp = Decomposition::new(grid, b.ranks, owner);
+        let mut dom = Domain::new(phys.clone(), decomp, transport, threads);
+        dom.insert(&scene.particles);
+        let mut sim = Simulation {
+            scene,
+            dom,
+            balancer,
+            inserter: Inserter::new(scene),
+            lb_events: Vec::new(),
+            ledger: Ledger::new(b.ranks),
+        };
+        sim.insert_due(0)?;
+        sim.dom.prime();
+        Ok(sim)
+    }
+
+    fn insert_due(&mut self, step: u64) -> Result<(), SimError> {
+        let dt = self.scene.phys.dt;
+        if !self.inserter.is_due(step, dt) {
+            return Ok(());
+        }
+        let occ: Vec<(V3, f64)> = self
+            .dom
+            .all_states()
+            .iter()
+            .map(|s| (s.pos, s.radius))
+            .collect();
+        let new = self
+            .inserter
+            .due(step, dt, &self.scene.materials, &occ)
+            .map_err(SimError::Insertion)?;
+        self.dom.insert(&new);
+        Ok(())
+    }
+
+    /// Modelled parallel time so far: slowest rank per step plus balancing.
+    pub fn modelled_s(&self) -> f64 {
+        self.ledger.modelled_s()
+    }
+
+    /// One time step (insertion, balancing if due, the physics).
+    pub fn step(&mut self) -> Result<StepOutcome, SimError> {
+        let step = self.dom.step + 1;
+        self.insert_due(step)?;
+        self.ledger.particle_steps += self.dom.n_particles() as u64;
+        self.dom.begin_step();
+        let mut event = None;
+        let mut partition_s = 0.0;
+        if self.balancer.due(step).is_some() {
+            let counts = self.dom.cell_counts();
+            let t0 = Instant::now();
+            let decision = self
+                .balancer
+                .rebalance(step, self.dom.time, &counts, &self.dom.decomp.owner)
+                .map_err(SimError::Partition)?;
+            if let Some(rb) = decision {
+                // The new ghost maps (halo of every cell) are part of the serial work.
+                self.dom.repartition(rb.owner);
+                partition_s = t0.elapsed().as_secs_f64();
+                event = Some(rb.event);
+            }
+        }
+        let info = self.dom.end_step().map_err(SimError::Numerical)?;
+        let rows = rank_rows(&mut self.dom, partition_s);
+        if let Some(ev) = event.as_mut() {
+            ev.migrated_particles = info.migrated;
+        }
+        self.ledger.book(&rows, event.as_mut());
+        let balanced = event.is_some();
+        if let Some(ev) = event {
+            self.lb_events.push(ev);
+        }
+        Ok(StepOutcome {
+            rebuilt: info.rebuilt,
+            balanced,
+            migrated: info.migrated,
+        })
+    }
+
+    /// Hash of every particle's state (see `digest::state_digest`); collective under MPI.
+    pub fn digest(&mut self) -> String {
+        if self.dom.distributed() {
+            return super::states_digest(&self.dom.all_states());
+        }
+        super::state_digest(&self.dom.stores())
+    }
+}
