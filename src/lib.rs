@@ -16,5 +16,6 @@ pub mod output;
 pub mod results;
 pub mod runner;
 pub mod sim;
+pub mod trace;
 pub mod util;
 pub mod validate;

@@ -52,6 +52,13 @@ enum Cmd {
         /// How ranks talk: virtual ranks in this process, or MPI processes.
         #[arg(long, value_enum, default_value_t = TransportKind::InProcess)]
         transport: TransportKind,
+        /// Record a trace of the per-cell work to FILE, for `dembal replay`.
+        #[arg(long, value_name = "FILE")]
+        trace: Option<PathBuf>,
+        /// The trace's interval in simulated seconds (the finest cadence a replayed scheme
+        /// can balance at); default: the scene's balancing interval, else output.every.
+        #[arg(long = "trace-every", value_name = "SECONDS")]
+        trace_every: Option<f64>,
     },
     /// Run an experiment matrix: every unfinished run, results under results/<name>/.
     Run {
@@ -204,8 +211,7 @@ fn sim_mpi(scene: &Path, set: &[String], opts: &dembal::sim::SimOptions, json: b
     }
     let opts = dembal::sim::SimOptions {
         quiet: opts.quiet || rank != 0,
-        vtu: opts.vtu,
-        rank_pictures: opts.rank_pictures.clone(),
+        ..opts.clone()
     };
     match dembal::sim::run_with(&sc, &opts, session.transport(), 1) {
         Ok(out) => {
@@ -269,11 +275,15 @@ fn run(cli: Cli) -> Result<()> {
             vtu,
             picture_at,
             transport,
+            trace,
+            trace_every,
         } => {
             let opts = dembal::sim::SimOptions {
                 quiet,
                 vtu: vtu.then_some(true),
                 rank_pictures: picture_at,
+                trace: trace.clone(),
+                trace_every,
             };
             if transport == TransportKind::Mpi {
                 return sim_mpi(&scene, &set, &opts, json);
@@ -281,6 +291,12 @@ fn run(cli: Cli) -> Result<()> {
             let sc = dembal::config::load_scene(&scene, &set)?;
             let out = dembal::sim::run(&sc, &opts)
                 .with_context(|| format!("running {}", scene.display()))?;
+            if let (Some(path), Some((bytes, intervals))) = (&trace, out.trace) {
+                eprintln!(
+                    "trace: {} ({intervals} intervals, {bytes} bytes)",
+                    path.display()
+                );
+            }
             print_summary(&out.summary, json)
         }
         Cmd::Run {

@@ -107,7 +107,7 @@ mod with_mpi {
         let opts = dembal::sim::SimOptions {
             quiet: true,
             vtu: Some(false),
-            rank_pictures: Vec::new(),
+            ..Default::default()
         };
         let out = dembal::sim::run(&sc, &opts).unwrap_or_else(|e| panic!("{sets:?}: {e}"));
         // Through JSON text like the MPI side's summary, so both floats parse the same way.

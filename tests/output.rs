@@ -110,6 +110,7 @@ fn vtu_series_lists_frames_with_the_particle_fields() {
             quiet: true,
             vtu: Some(true),
             rank_pictures: vec![sc.end_time],
+            ..Default::default()
         },
     )
     .unwrap();

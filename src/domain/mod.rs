@@ -34,7 +34,7 @@ pub mod rank;
 pub mod transport;
 pub mod wire;
 
-pub use rank::{Rank, RankWork};
+pub use rank::{Rank, RankTrace, RankWork, StageTimes};
 pub use transport::{Envelope, InProcess, Transport};
 
 use crate::dem::check::{most_energetic, Verdict};
@@ -160,6 +160,8 @@ pub struct Domain<T: Transport = InProcess> {
     removed: u64,
     /// Their mass (kg), summed over ranks in rank order.
     removed_mass: f64,
+    /// The interval of the trace being recorded (None unless `trace_on`).
+    trace: Option<crate::trace::Interval>,
     /// The clock of the per-rank work figures: thread CPU time for virtual ranks (they share
     /// cores and threads), a wall clock when the transport says each rank owns a process.
     clock: fn() -> f64,
@@ -240,6 +242,7 @@ impl<T: Transport> Domain<T> {
             n_total: 0,
             removed: 0,
             removed_mass: 0.0,
+            trace: None,
             clock,
         }
     }
@@ -320,14 +323,15 @@ impl<T: Transport> Domain<T> {
             r.work = RankWork::default();
             r.lb_migration_s = 0.0;
             r.lb_rebuild_s = 0.0;
-            let (_, t) = cpu(clock, || {
-                r.d2 = r.store.kick_drift(phys);
-                if !dirty {
+            let (_, t) = cpu(clock, || r.d2 = r.store.kick_drift(phys));
+            r.work.stages.integrate += t;
+            if !dirty {
+                let (_, t) = cpu(clock, || {
                     r.apply_needed();
                     r.pack_kinematics();
-                }
-            });
-            r.work.cpu_s += t;
+                });
+                r.work.stages.exchange += t;
+            }
         });
         let d2: Vec<f64> = self.ranks.iter().map(|r| r.d2).collect();
         let d2 = self.transport.max(&d2);
@@ -341,7 +345,7 @@ impl<T: Transport> Domain<T> {
         let grid = &self.decomp.grid;
         par(&mut self.ranks, self.threads, |r| {
             let (_, t) = cpu(clock, || r.encode_counts(grid));
-            r.work.cpu_s += t;
+            r.work.stages.other += t;
         });
         let local: Vec<Vec<u8>> = self
             .ranks
@@ -358,6 +362,39 @@ impl<T: Transport> Domain<T> {
             }
         }
         counts
+    }
+
+    /// Starts recording a trace (`crate::trace`) from the next step: every rank counts its
+    /// work per background cell and cell pair. In-process only: under MPI the intervals
+    /// would have to be gathered (not done; `sim` refuses it).
+    pub fn trace_on(&mut self) {
+        let grid = &self.decomp.grid;
+        let mut scratch = crate::trace::Interval::default();
+        for r in &mut self.ranks {
+            r.trace_on();
+            // The lists of now (built before the first step) are the ones the next steps use.
+            r.trace_rebuilt(grid, &mut scratch);
+        }
+        self.trace = Some(crate::trace::Interval {
+            first: self.step + 1,
+            ..Default::default()
+        });
+    }
+
+    /// Ends the trace's current interval at this step and starts the next one.
+    pub fn trace_close(&mut self) -> Option<crate::trace::Interval> {
+        let mut iv = self.trace.take()?;
+        let grid = &self.decomp.grid;
+        for r in &mut self.ranks {
+            r.trace_close(grid, &mut iv);
+        }
+        iv.last = self.step;
+        iv.time = self.time;
+        self.trace = Some(crate::trace::Interval {
+            first: self.step + 1,
+            ..Default::default()
+        });
+        Some(iv)
     }
 
     /// Installs a new owner map (a rebalance); this step's rebuild migrates accordingly.
@@ -400,6 +437,18 @@ impl<T: Transport> Domain<T> {
                 deep: rd.f64(),
             }
         }));
+        if let Some(iv) = self.trace.as_mut() {
+            let grid = &self.decomp.grid;
+            if built {
+                iv.builds.push(self.step);
+            }
+            for r in &mut self.ranks {
+                if built {
+                    r.trace_rebuilt(grid, iv);
+                }
+                r.trace_count_step();
+            }
+        }
         match check.verdict(&self.phys) {
             Verdict::Fine => Ok(info),
             Verdict::Speed => Err(self.trouble(self.phys.max_speed, check.vmax2)),
@@ -493,10 +542,14 @@ impl<T: Transport> Domain<T> {
         let out: Vec<Vec<Envelope>> = self
             .ranks
             .iter_mut()
-            .map(|r| std::mem::take(&mut r.outbox))
+            .map(|r| {
+                r.work.bytes += r.outbox.iter().map(|e| e.bytes.len() as u64).sum::<u64>();
+                std::mem::take(&mut r.outbox)
+            })
             .collect();
         let inbox = self.transport.exchange(out);
         for (r, i) in self.ranks.iter_mut().zip(inbox) {
+            r.work.bytes += i.iter().map(|e| e.bytes.len() as u64).sum::<u64>();
             r.inbox = i;
         }
     }
@@ -520,7 +573,7 @@ impl<T: Transport> Domain<T> {
             if lb {
                 r.lb_migration_s += t;
             } else {
-                r.work.cpu_s += t;
+                r.work.stages.exchange += t;
             }
         });
         self.exchange();
@@ -533,7 +586,8 @@ impl<T: Transport> Domain<T> {
                 r.lb_migration_s += t;
                 r.lb_rebuild_s += t2;
             } else {
-                r.work.cpu_s += t + t2;
+                r.work.stages.exchange += t + t2;
+                r.work.migrants += r.migrated + r.received;
             }
         });
         self.exchange();
@@ -568,20 +622,24 @@ impl<T: Transport> Domain<T> {
                 if lb {
                     r.lb_rebuild_s += t;
                 } else {
-                    r.work.cpu_s += t;
+                    r.work.stages.neighbour += t;
                 }
+                r.work.binned = r.store.p.len() as u64;
+                r.work.listed = r.store.contacts.pairs.len() as u64;
+                r.work.build_checks = r.build.pair_checks;
             }
-            let (_, t) = cpu(clock, || {
-                if !built {
-                    r.unpack_kinematics();
-                }
-                r.forces_kick(phys, frames, kick);
-            });
-            r.work.cpu_s += t;
+            if !built {
+                let (_, t) = cpu(clock, || r.unpack_kinematics());
+                r.work.stages.exchange += t;
+            }
+            let (_, t) = cpu(clock, || r.forces_kick(phys, frames, kick));
+            r.work.stages.forces += t;
+            r.work.cpu_s = r.work.stages.total();
             r.work.owned = r.store.p.n_owned;
             r.work.ghosts = r.store.p.n_ghost();
             r.work.pair_checks = r.forces.pairs_checked;
             r.work.contacts = r.forces.contacts;
+            r.work.wall_contacts = r.forces.wall_contacts;
             r.work.cells = decomp.cells_per_rank[r.id as usize];
         });
         if built {

@@ -16,20 +16,56 @@ use serde::Serialize;
 /// Bytes of one ghost kinematics record: pos, vel, omega as 9 f64.
 const KIN_BYTES: usize = 72;
 
-/// The work one rank did in one step: its thread CPU time and the counters that explain it.
+/// Seconds of one rank's step by stage (LAMMPS-style timer buckets). `RankWork::cpu_s` is
+/// their sum.
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+pub struct StageTimes {
+    /// Opening kick and drift (the closing kick is fused into the force pass).
+    pub integrate: f64,
+    /// Pair slots, per-particle sums, wall contacts and the closing kick.
+    pub forces: f64,
+    /// Neighbour lists: binning, rows, history merge, ghost requests (rebuild steps).
+    pub neighbour: f64,
+    /// Packing and unpacking messages: ghost kinematics, migrants, ghosts.
+    pub exchange: f64,
+    /// Everything else booked on the step: cell counts for the balancer, removal.
+    pub other: f64,
+}
+
+impl StageTimes {
+    pub fn total(&self) -> f64 {
+        self.integrate + self.forces + self.neighbour + self.exchange + self.other
+    }
+}
+
+/// The work one rank did in one step: its seconds by stage and the counters that explain
+/// them (the counted work a cost model turns into deterministic seconds).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct RankWork {
-    /// Thread CPU seconds of this rank's own stages (balancing rebuilds excluded, they are
-    /// booked on the balancing event).
+    /// Seconds of this rank's own stages (thread CPU time of virtual ranks; balancing
+    /// rebuilds excluded, they are booked on the balancing event).
     pub cpu_s: f64,
+    pub stages: StageTimes,
     pub owned: usize,
     pub ghosts: usize,
     /// Pair slots evaluated by the force loop (listed pairs, touching or not).
     pub pair_checks: u64,
     /// Touching particle pairs computed (a pair across ranks is computed on both sides).
     pub contacts: u64,
+    /// Wall contacts computed (touching particle-wall pairs).
+    pub wall_contacts: u64,
     /// Background cells this rank owns.
     pub cells: usize,
+    /// Particles (owned and ghosts) binned by this step's neighbour build (0 without one).
+    pub binned: u64,
+    /// Pair slots written into the lists by this step's build.
+    pub listed: u64,
+    /// Candidate pairs whose distance the build tested.
+    pub build_checks: u64,
+    /// Bytes this rank sent plus received in this step's exchanges.
+    pub bytes: u64,
+    /// Particles this rank packed or unpacked as migrants in this step (not balancing's).
+    pub migrants: u64,
 }
 
 #[derive(Debug, Default)]
@@ -59,6 +95,10 @@ pub struct Rank {
     pub(super) mass: f64,
     /// Particles this rank sent away at the last migration.
     pub(super) migrated: u64,
+    /// Particles this rank adopted at the last migration.
+    pub(super) received: u64,
+    /// Counting for a trace (None unless the run records one).
+    pub(super) trace: Option<RankTrace>,
     /// Particles this rank removed for leaving the scene, over the run.
     pub(super) removed: u64,
     /// Their mass (kg): what a silo has discharged past its bin.
@@ -151,6 +191,7 @@ impl Rank {
     pub(super) fn pack_migrants(&mut self, decomp: &Decomposition) {
         self.detach();
         self.migrated = 0;
+        self.received = 0;
         let p = &self.store.p;
         let n = p.n_owned;
         let dest: Vec<u32> = (0..n).map(|i| decomp.owner_of(&p.pos[i])).collect();
@@ -210,6 +251,7 @@ impl Rank {
                 let h: ParticleHistory = r.particle_history();
                 self.store.p.push_owned(&s);
                 hist.push_row(&h);
+                self.received += 1;
             }
             debug_assert!(r.done());
         }
@@ -384,5 +426,146 @@ impl Rank {
             .zip(&c.active)
             .filter(|(&(a, _), &on)| on && a < n)
             .count() as u64
+    }
+}
+
+/// A rank's side of a trace (`crate::trace`): which background cell each particle was in at
+/// the last build and which cell pair each counted slot joins, with the sums since the last
+/// flush. A slot is counted by the rank owning its lower-id particle, so every pair is
+/// counted once over all ranks.
+#[derive(Debug, Default)]
+pub struct RankTrace {
+    /// Global background cell of each local cell.
+    cells: Vec<u32>,
+    /// Local cell of each owned particle (at the last build).
+    pcell: Vec<u32>,
+    /// Owned particles per local cell at the last build.
+    cell_particles: Vec<u64>,
+    /// Wall contacts per local cell since the last flush.
+    cell_walls: Vec<u64>,
+    /// Cell pair of each local bucket, and its listed slots.
+    buckets: Vec<(u32, u32)>,
+    bucket_slots: Vec<u64>,
+    /// Bucket of each slot (u32::MAX: counted by another rank).
+    slot_bucket: Vec<u32>,
+    bucket_contacts: Vec<u64>,
+    /// Steps counted since the last flush.
+    steps: u64,
+}
+
+impl Rank {
+    /// Starts counting for a trace.
+    pub(super) fn trace_on(&mut self) {
+        self.trace = Some(RankTrace::default());
+    }
+
+    /// Adds the sums since the last flush to `iv` and clears them.
+    pub(super) fn trace_flush(&mut self, iv: &mut crate::trace::Interval) {
+        let Some(t) = self.trace.as_mut() else { return };
+        if t.steps > 0 {
+            for (k, &c) in t.cells.iter().enumerate() {
+                let e = iv.cells.entry(c).or_default();
+                e.particle_steps += t.cell_particles[k] * t.steps;
+                e.wall_contacts += t.cell_walls[k];
+            }
+            for (k, &key) in t.buckets.iter().enumerate() {
+                let e = iv.pairs.entry(key).or_default();
+                e.slot_steps += t.bucket_slots[k] * t.steps;
+                e.contacts += t.bucket_contacts[k];
+            }
+        }
+        t.steps = 0;
+        t.cell_walls.iter_mut().for_each(|x| *x = 0);
+        t.bucket_contacts.iter_mut().for_each(|x| *x = 0);
+    }
+
+    /// After a build: maps the new lists to cells and cell pairs and books what the build
+    /// binned and listed.
+    pub(super) fn trace_rebuilt(&mut self, grid: &CellGrid, iv: &mut crate::trace::Interval) {
+        self.trace_flush(iv);
+        let Some(t) = self.trace.as_mut() else { return };
+        let p = &self.store.p;
+        let n = p.n_owned;
+        let global: Vec<u32> = (0..p.len()).map(|i| grid.cell_of(&p.pos[i]) as u32).collect();
+        let mut cells: Vec<u32> = global[..n].to_vec();
+        cells.sort_unstable();
+        cells.dedup();
+        t.pcell = global[..n]
+            .iter()
+            .map(|c| cells.binary_search(c).expect("a listed cell") as u32)
+            .collect();
+        t.cell_particles = vec![0; cells.len()];
+        for &k in &t.pcell {
+            t.cell_particles[k as usize] += 1;
+        }
+        t.cell_walls = vec![0; cells.len()];
+        t.cells = cells;
+        let c = &self.store.contacts;
+        let keys: Vec<Option<(u32, u32)>> = c
+            .pairs
+            .iter()
+            .map(|&(a, b)| {
+                ((a as usize) < n).then(|| {
+                    let (x, y) = (global[a as usize], global[b as usize]);
+                    (x.min(y), x.max(y))
+                })
+            })
+            .collect();
+        let mut buckets: Vec<(u32, u32)> = keys.iter().flatten().copied().collect();
+        buckets.sort_unstable();
+        buckets.dedup();
+        t.bucket_slots = vec![0; buckets.len()];
+        t.slot_bucket = keys
+            .iter()
+            .map(|k| match k {
+                Some(k) => {
+                    let b = buckets.binary_search(k).expect("a listed bucket");
+                    t.bucket_slots[b] += 1;
+                    b as u32
+                }
+                None => u32::MAX,
+            })
+            .collect();
+        t.bucket_contacts = vec![0; buckets.len()];
+        t.buckets = buckets;
+        for (k, &cell) in t.cells.iter().enumerate() {
+            iv.cells.entry(cell).or_default().binned += t.cell_particles[k];
+        }
+        for (k, &key) in t.buckets.iter().enumerate() {
+            iv.pairs.entry(key).or_default().listed += t.bucket_slots[k];
+        }
+    }
+
+    /// Counts this step's contacts and wall contacts (after its forces).
+    pub(super) fn trace_count_step(&mut self) {
+        let Some(t) = self.trace.as_mut() else { return };
+        let c = &self.store.contacts;
+        for (s, &b) in t.slot_bucket.iter().enumerate() {
+            if b != u32::MAX && c.active[s] {
+                t.bucket_contacts[b as usize] += 1;
+            }
+        }
+        for (i, &lc) in t.pcell.iter().enumerate() {
+            let walls = c.wall_start[i] as usize..c.wall_start[i + 1] as usize;
+            let touching = c.wall_active[walls].iter().filter(|&&a| a).count() as u64;
+            t.cell_walls[lc as usize] += touching;
+        }
+        t.steps += 1;
+    }
+
+    /// Closes an interval: flushes, and books the particles per cell now and the moves
+    /// since the last build.
+    pub(super) fn trace_close(&mut self, grid: &CellGrid, iv: &mut crate::trace::Interval) {
+        self.trace_flush(iv);
+        let Some(t) = self.trace.as_ref() else { return };
+        let p = &self.store.p;
+        for (i, &lc) in t.pcell.iter().enumerate() {
+            let now = grid.cell_of(&p.pos[i]) as u32;
+            iv.cells.entry(now).or_default().now += 1;
+            let then = t.cells[lc as usize];
+            if now != then {
+                *iv.moves.entry((then, now)).or_default() += 1;
+            }
+        }
     }
 }

@@ -220,7 +220,7 @@ fn run_one(
     let opts = SimOptions {
         quiet: true,
         vtu: Some(false),
-        rank_pictures: Vec::new(),
+        ..Default::default()
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         sim::run(&spec.scene, &opts)

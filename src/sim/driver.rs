@@ -3,7 +3,9 @@
 //! pictures asked for, shows progress and makes the summary.
 
 use super::{rank_threads, SimError, SimOptions, SimOutcome, Simulation};
+use crate::balance::Scheme;
 use crate::config::Scene;
+use crate::trace::{Header, Trace};
 use crate::domain::{InProcess, Transport};
 use crate::output::grid::GridSeries;
 use crate::output::vtk::VtuSeries;
@@ -51,9 +53,34 @@ pub fn run_with<T: Transport>(
     let mut records = Vec::new();
     let mut pictures = opts.rank_pictures.clone();
     pictures.sort_by(f64::total_cmp);
+    let trace_every = match &opts.trace {
+        Some(_) if sim.dom.distributed() => {
+            return Err(SimError::Setup(
+                "--trace records in process only (run it without --transport mpi)".into(),
+            ))
+        }
+        Some(_) => {
+            let every = opts.trace_every.unwrap_or(match scene.balance.scheme {
+                Scheme::Frequent { every } | Scheme::Dynamic { every, .. } => every,
+                _ => scene.output.every,
+            });
+            if !(every.is_finite() && every > 0.0) {
+                return Err(SimError::Setup(format!(
+                    "--trace-every must be a positive number of seconds, not {every}"
+                )));
+            }
+            sim.dom.trace_on();
+            steps_in(every, dt).max(1)
+        }
+        None => 0,
+    };
+    let mut intervals = Vec::new();
     let loop_start = Instant::now();
     for step in 1..=total {
         sim.step()?;
+        if trace_every > 0 && (step % trace_every == 0 || step == total) {
+            intervals.extend(sim.dom.trace_close());
+        }
         if step % sample_every == 0 || step == total {
             records.push(sim.record(start.elapsed().as_secs_f64()));
             progress.update(step, total, sim.dom.time, sim.dom.n_particles());
@@ -75,9 +102,32 @@ pub fn run_with<T: Transport>(
     let loop_wall = loop_start.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
     let summary = sim.summary(wall, loop_wall, &records);
+    let trace = match &opts.trace {
+        Some(path) if root => {
+            let grid = &sim.dom.decomp.grid;
+            let t = Trace {
+                header: Header {
+                    scene: scene.name.clone(),
+                    scene_doc: crate::util::text::canonical_json(&scene.doc),
+                    code_version: env!("CARGO_PKG_VERSION").to_string(),
+                    dt,
+                    every: trace_every,
+                    dims: grid.dims,
+                    origin: [grid.origin.x, grid.origin.y, grid.origin.z],
+                    cell_size: grid.size,
+                    steps: total,
+                },
+                intervals,
+            };
+            let n = t.intervals.len();
+            Some((crate::trace::file::write(path, &t).map_err(SimError::Io)?, n))
+        }
+        _ => None,
+    };
     Ok(SimOutcome {
         summary,
         steps: records,
         lb_events: sim.lb_events,
+        trace,
     })
 }

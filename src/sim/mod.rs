@@ -47,12 +47,20 @@ pub struct SimOptions {
     /// Simulated times at which to draw the particles coloured by owning rank (PNG in
     /// `output.dir`, `<scene>_ranks_<time>s.png`), like the paper's figures 7, 9 and 11.
     pub rank_pictures: Vec<f64>,
+    /// Record a trace of the per-cell work to this file (`crate::trace`), in intervals of
+    /// `trace_every` simulated seconds.
+    pub trace: Option<std::path::PathBuf>,
+    /// The trace's interval (seconds); `None`: the scheme's balancing interval if it has
+    /// one, else `output.every`.
+    pub trace_every: Option<f64>,
 }
 
 pub struct SimOutcome {
     pub summary: RunSummary,
     pub steps: Vec<StepRecord>,
     pub lb_events: Vec<LbEvent>,
+    /// The trace recorded (with `SimOptions::trace`): its size in bytes and intervals.
+    pub trace: Option<(u64, usize)>,
 }
 
 /// Threads the virtual ranks run on: `DEMBAL_THREADS` if set, else 1. Only wall-clock speed
