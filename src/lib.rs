@@ -8,6 +8,7 @@
 pub mod balance;
 pub mod cases;
 pub mod config;
+pub mod cost;
 pub mod dem;
 pub mod domain;
 pub mod output;
