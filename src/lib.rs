@@ -14,6 +14,7 @@ pub mod cost;
 pub mod dem;
 pub mod domain;
 pub mod output;
+pub mod replay;
 pub mod results;
 pub mod runner;
 pub mod sim;

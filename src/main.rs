@@ -59,6 +59,10 @@ enum Cmd {
         /// can balance at); default: the scene's balancing interval, else output.every.
         #[arg(long = "trace-every", value_name = "SECONDS")]
         trace_every: Option<f64>,
+        /// The cost model of the counted times (a file `dembal calibrate` wrote; default:
+        /// the committed assets/cost/default.toml).
+        #[arg(long = "cost-model", value_name = "FILE")]
+        cost_model: Option<PathBuf>,
     },
     /// Run an experiment matrix: every unfinished run, results under results/<name>/.
     Run {
@@ -127,6 +131,22 @@ enum Cmd {
     },
     /// Merge the part files of a results folder into runs/steps/lb_events.parquet.
     Collect { dir: PathBuf },
+    /// Evaluate a balancing configuration on a trace (`dembal sim --trace`) without
+    /// simulating: the real balancer and partitioner on the recorded cell counts, each
+    /// rank's cost from the cost model.
+    Replay {
+        trace: PathBuf,
+        /// Change a balance key of the traced scene (e.g. balance.ranks=64,
+        /// balance.scheme="dynamic"); other keys would be another trajectory.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Print one JSON summary object on stdout.
+        #[arg(long)]
+        json: bool,
+        /// The cost model (default: the committed assets/cost/default.toml).
+        #[arg(long = "cost-model", value_name = "FILE")]
+        cost_model: Option<PathBuf>,
+    },
     /// Run the physics verification suite and print its table.
     Validate {
         /// Print the results as JSON instead of a table.
@@ -161,6 +181,29 @@ fn print_summary(s: &dembal::sim::RunSummary, json: bool) -> Result<()> {
         "  {} {kind}, {}: modelled parallel time {:.3} s ({}), {} rebalance(s) costing {:.3} s, imbalance mean {:.3} max {:.3}",
         s.ranks, s.partitioner, s.modelled_parallel_s, s.modelled_parallel_note, s.lb_count, s.lb_time_s, s.imbalance_mean, s.imbalance_max
     );
+    println!(
+        "  counted parallel time {:.4} s (rebalances {:.4} s, imbalance mean {:.3})",
+        s.counted_parallel_s, s.counted_lb_s, s.counted_imbalance_mean
+    );
+    // The timing breakdown, LAMMPS-style: each stage's seconds, mean and slowest rank.
+    let total = s.stage_integrate_s
+        + s.stage_forces_s
+        + s.stage_neighbour_s
+        + s.stage_exchange_s
+        + s.stage_other_s;
+    println!("  stage       mean s     max s   %mean");
+    for (name, avg, max) in [
+        ("integrate", s.stage_integrate_s, s.stage_integrate_max_s),
+        ("forces", s.stage_forces_s, s.stage_forces_max_s),
+        ("neighbour", s.stage_neighbour_s, s.stage_neighbour_max_s),
+        ("exchange", s.stage_exchange_s, s.stage_exchange_max_s),
+        ("other", s.stage_other_s, s.stage_other_max_s),
+    ] {
+        println!(
+            "  {name:<9} {avg:>9.4} {max:>9.4} {:>7.1}",
+            100.0 * avg / total.max(1e-300)
+        );
+    }
     if s.transport == "mpi" {
         println!(
             "  measured wall time of the steps {:.3} s, communication wait max {:.3} s mean {:.3} s",
@@ -277,6 +320,7 @@ fn run(cli: Cli) -> Result<()> {
             transport,
             trace,
             trace_every,
+            cost_model,
         } => {
             let opts = dembal::sim::SimOptions {
                 quiet,
@@ -284,6 +328,9 @@ fn run(cli: Cli) -> Result<()> {
                 rank_pictures: picture_at,
                 trace: trace.clone(),
                 trace_every,
+                cost_model: cost_model
+                    .map(|p| dembal::cost::CostModel::load(&p))
+                    .transpose()?,
             };
             if transport == TransportKind::Mpi {
                 return sim_mpi(&scene, &set, &opts, json);
@@ -490,6 +537,45 @@ fn run(cli: Cli) -> Result<()> {
                 m.steps,
                 m.lb_events
             );
+            Ok(())
+        }
+        Cmd::Replay {
+            trace,
+            set,
+            json,
+            cost_model,
+        } => {
+            let t = dembal::trace::file::read(&trace).map_err(anyhow::Error::msg)?;
+            let file = trace.display().to_string();
+            let scene = dembal::replay::scene_of(&t, &file, &set).map_err(anyhow::Error::msg)?;
+            let model = match cost_model {
+                Some(p) => dembal::cost::CostModel::load(&p)?,
+                None => dembal::cost::CostModel::default_model(),
+            };
+            let out = dembal::replay::replay(&t, &scene.balance, &model)
+                .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
+            let s = &out.summary;
+            if json {
+                println!("{}", serde_json::to_string_pretty(s)?);
+            } else {
+                println!(
+                    "{} replayed on {} ranks, {}: counted parallel time {:.4} s, {} rebalance(s) \
+                     costing {:.4} s (partitioner measured {:.4} s), imbalance mean {:.3} max \
+                     {:.3}, {} particles migrated ({} intervals in {:.3} s)",
+                    s.scene,
+                    s.ranks,
+                    s.partitioner,
+                    s.counted_parallel_s,
+                    s.lb_count,
+                    s.counted_lb_s,
+                    s.lb_partition_measured_s,
+                    s.imbalance_mean,
+                    s.imbalance_max,
+                    s.migrated_particles,
+                    s.intervals,
+                    s.replay_wall_s
+                );
+            }
             Ok(())
         }
         Cmd::Validate { json } => {

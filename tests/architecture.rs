@@ -9,11 +9,11 @@ use std::path::Path;
 /// Bottom to top; the same list as ARCHITECTURE.md's "Floors".
 const FLOORS: &[&[&str]] = &[
     &["util"],
-    &["dem"],
+    &["dem", "trace"],
     &["balance", "cases", "domain"],
     &["config"],
     &["results", "cost"],
-    &["output"],
+    &["output", "replay"],
     &["sim", "validate"],
     &["runner"],
 ];

@@ -164,6 +164,11 @@ pub struct LbEvent {
     pub migration_s: f64,
     /// Slowest rank's CPU time building ghosts and neighbour lists after the migration.
     pub rebuild_s: f64,
+    /// Particles (owned and ghosts, over all ranks) the rebuild binned.
+    pub rebuilt_particles: u64,
+    /// The event's modelled cost (cost model: partition, slowest rank's migration and
+    /// rebuild), the counted counterpart of partition_s + migration_s + rebuild_s.
+    pub counted_s: f64,
 }
 
 /// A rebalance decided by `Balancer::rebalance`: the new owner of every cell and its event.
@@ -290,6 +295,8 @@ impl Balancer {
             partition_s: t0.elapsed().as_secs_f64(),
             migration_s: 0.0,
             rebuild_s: 0.0,
+            rebuilt_particles: 0,
+            counted_s: 0.0,
         };
         Ok(Some(Rebalance {
             owner: new_owner,

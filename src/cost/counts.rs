@@ -144,7 +144,9 @@ impl Stage {
             Stage::Integrate => &[Steps, Owned],
             Stage::Forces => &[Steps, Owned, PairChecks, Contacts, WallContacts],
             Stage::Neighbour => &[Steps, Binned, Listed],
-            Stage::Exchange => &[Steps, Ghosts, Bytes, Migrants],
+            // Bytes are counted but left out: a replayed partition knows its ghosts and
+            // migrants, not which ghosts the lists will ask to be refreshed.
+            Stage::Exchange => &[Steps, Ghosts, Migrants],
         }
     }
 

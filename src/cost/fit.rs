@@ -542,12 +542,7 @@ pub(crate) mod tests {
             ),
             (
                 Stage::Exchange,
-                &[
-                    (Steps, 3e-6),
-                    (Ghosts, 2e-8),
-                    (Bytes, 2e-10),
-                    (Migrants, 5e-7),
-                ],
+                &[(Steps, 3e-6), (Ghosts, 2e-8), (Migrants, 5e-7)],
             ),
         ];
         for (stage, cs) in coef {

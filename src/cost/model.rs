@@ -192,7 +192,7 @@ mod tests {
         s[Stage::Forces].set(Feature::PairChecks, 4e-9).unwrap();
         s[Stage::Forces].set(Feature::Contacts, 5e-8).unwrap();
         s[Stage::Forces].set(Feature::WallContacts, 6e-8).unwrap();
-        s[Stage::Exchange].set(Feature::Bytes, 1e-10).unwrap();
+        s[Stage::Exchange].set(Feature::Ghosts, 1e-10).unwrap();
         m
     }
 
@@ -204,7 +204,7 @@ mod tests {
             (Feature::Owned, 1000.0),
             (Feature::PairChecks, 8000.0),
             (Feature::Contacts, 3000.0),
-            (Feature::Bytes, 1e6),
+            (Feature::Ghosts, 1e6),
             (Feature::Listed, 1e9),
         ]);
         let integrate = 10.0 * 1e-6 + 1000.0 * 2e-8;

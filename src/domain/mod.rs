@@ -323,6 +323,8 @@ impl<T: Transport> Domain<T> {
             r.work = RankWork::default();
             r.lb_migration_s = 0.0;
             r.lb_rebuild_s = 0.0;
+            r.lb_migrants = 0;
+            r.lb_rebuilt = 0;
             let (_, t) = cpu(clock, || r.d2 = r.store.kick_drift(phys));
             r.work.stages.integrate += t;
             if !dirty {
@@ -585,6 +587,7 @@ impl<T: Transport> Domain<T> {
             if lb {
                 r.lb_migration_s += t;
                 r.lb_rebuild_s += t2;
+                r.lb_migrants += r.migrated + r.received;
             } else {
                 r.work.stages.exchange += t + t2;
                 r.work.migrants += r.migrated + r.received;
@@ -621,12 +624,13 @@ impl<T: Transport> Domain<T> {
                 });
                 if lb {
                     r.lb_rebuild_s += t;
+                    r.lb_rebuilt = r.store.p.len() as u64;
                 } else {
                     r.work.stages.neighbour += t;
+                    r.work.binned = r.store.p.len() as u64;
+                    r.work.listed = r.store.contacts.pairs.len() as u64;
+                    r.work.build_checks = r.build.pair_checks;
                 }
-                r.work.binned = r.store.p.len() as u64;
-                r.work.listed = r.store.contacts.pairs.len() as u64;
-                r.work.build_checks = r.build.pair_checks;
             }
             if !built {
                 let (_, t) = cpu(clock, || r.unpack_kinematics());

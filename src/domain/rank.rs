@@ -87,6 +87,10 @@ pub struct Rank {
     /// CPU seconds of this step's balancing migration and rebuild (zero otherwise).
     pub lb_migration_s: f64,
     pub lb_rebuild_s: f64,
+    /// Particles this rank sent or adopted in this step's balancing migration, and the
+    /// particles (owned and ghosts) its balancing rebuild binned (zero otherwise).
+    pub lb_migrants: u64,
+    pub lb_rebuilt: u64,
     pub(super) d2: f64,
     pub(super) vmax2: f64,
     /// `KickCheck::deep` of the last force stage.
@@ -486,7 +490,9 @@ impl Rank {
         let Some(t) = self.trace.as_mut() else { return };
         let p = &self.store.p;
         let n = p.n_owned;
-        let global: Vec<u32> = (0..p.len()).map(|i| grid.cell_of(&p.pos[i]) as u32).collect();
+        let global: Vec<u32> = (0..p.len())
+            .map(|i| grid.cell_of(&p.pos[i]) as u32)
+            .collect();
         let mut cells: Vec<u32> = global[..n].to_vec();
         cells.sort_unstable();
         cells.dedup();

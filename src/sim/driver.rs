@@ -5,10 +5,10 @@
 use super::{rank_threads, SimError, SimOptions, SimOutcome, Simulation};
 use crate::balance::Scheme;
 use crate::config::Scene;
-use crate::trace::{Header, Trace};
 use crate::domain::{InProcess, Transport};
 use crate::output::grid::GridSeries;
 use crate::output::vtk::VtuSeries;
+use crate::trace::{Header, Trace};
 use crate::util::progress::Steps;
 use crate::util::steps_in;
 use std::path::Path;
@@ -38,6 +38,9 @@ pub fn run_with<T: Transport>(
     let total = steps_in(scene.end_time, dt);
     let root = transport.hosted().start == 0;
     let mut sim = Simulation::with_transport(scene, transport, threads)?;
+    if let Some(m) = &opts.cost_model {
+        sim.ledger.model = m.clone();
+    }
     let sample_every = steps_in(scene.output.every, dt).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
     let vtu_every = steps_in(scene.output.vtu_every, dt).max(1);
@@ -120,7 +123,10 @@ pub fn run_with<T: Transport>(
                 intervals,
             };
             let n = t.intervals.len();
-            Some((crate::trace::file::write(path, &t).map_err(SimError::Io)?, n))
+            Some((
+                crate::trace::file::write(path, &t).map_err(SimError::Io)?,
+                n,
+            ))
         }
         _ => None,
     };

@@ -1,34 +1,107 @@
-//! The work ledger of a run: what the modelled parallel time is made of. Each step books
-//! every rank's compute seconds (thread CPU time for virtual ranks, wall clocks under MPI),
-//! its ghosts, and the balancing event's partition, migration and rebuild seconds; the
-//! sampled time series takes the interval figures since its last sample.
+//! The work ledger of a run: what its parallel times are made of. Each step books every
+//! rank's measured seconds (thread CPU time for virtual ranks, wall clocks under MPI) and
+//! its counted work; the cost model turns the counts into modelled seconds, so two times
+//! come out side by side:
+//! - modelled (measured): sum over steps of the slowest rank's measured seconds, plus the
+//!   balancing events' measured partition, migration and rebuild;
+//! - counted: sum over steps of the slowest rank's modelled seconds, plus the events'
+//!   modelled cost. Deterministic: the same scene gives the same figure bit for bit.
+//!
+//! The sampled time series takes the interval figures since its last sample; with
+//! `collect` on (calibration), each rank's counts and stage seconds of every interval
+//! become a `cost::Sample`.
 
 use super::LbEvent;
+use crate::cost::{CostModel, Counts, Feature, Sample, StageSeconds};
 use crate::domain::{Domain, Rank, Transport};
 
-/// Per-rank figures of one step, gathered to every process: compute seconds, ghosts,
-/// balancing migration and rebuild seconds, partition seconds.
-pub(super) type RankRow = [f64; 5];
+/// Per-rank figures of one step, gathered to every process (see `row_of`).
+pub(super) type RankRow = [f64; ROW];
+const ROW: usize = 6 + Feature::COUNT + 5;
+const COUNTS: usize = 6;
+const STAGES: usize = 6 + Feature::COUNT;
+
+/// The counted features of one rank's step.
+fn counts_of(r: &Rank) -> Counts {
+    let w = &r.work;
+    Counts::from_pairs(&[
+        (Feature::Steps, 1.0),
+        (Feature::Owned, w.owned as f64),
+        (Feature::Ghosts, w.ghosts as f64),
+        (Feature::PairChecks, w.pair_checks as f64),
+        (Feature::Contacts, w.contacts as f64),
+        (Feature::WallContacts, w.wall_contacts as f64),
+        (Feature::Binned, w.binned as f64),
+        (Feature::Listed, w.listed as f64),
+        (Feature::Bytes, w.bytes as f64),
+        (Feature::Migrants, w.migrants as f64),
+    ])
+}
+
+/// A rank's row: seconds of its step, balancing migration and rebuild seconds, partition
+/// seconds, balancing migrants and rebuilt particles, its counts, its stage seconds
+/// (integrate, forces, neighbour, exchange, other).
+fn row_of(r: &Rank, partition_s: f64) -> RankRow {
+    let mut row = [0.0; ROW];
+    row[..COUNTS].copy_from_slice(&[
+        r.work.cpu_s,
+        r.lb_migration_s,
+        r.lb_rebuild_s,
+        partition_s,
+        r.lb_migrants as f64,
+        r.lb_rebuilt as f64,
+    ]);
+    row[COUNTS..STAGES].copy_from_slice(&counts_of(r).0);
+    let s = &r.work.stages;
+    row[STAGES..].copy_from_slice(&[s.integrate, s.forces, s.neighbour, s.exchange, s.other]);
+    row
+}
+
+fn row_counts(row: &RankRow) -> Counts {
+    let mut c = Counts::zero();
+    c.0.copy_from_slice(&row[COUNTS..STAGES]);
+    c
+}
 
 /// Sums over the steps of a run.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct Ledger {
+    pub model: CostModel,
+    /// The partitioner's name and the background cells (for the modelled partition cost).
+    partitioner: String,
+    cells: f64,
     /// Particles times steps (for particle-steps per second).
     pub particle_steps: u64,
-    /// Sum over steps of the slowest rank and of the mean rank (seconds).
+    /// Sum over steps of the slowest rank and of the mean rank (measured seconds).
     pub slowest_s: f64,
     pub mean_s: f64,
+    /// The same sums over the ranks' modelled seconds.
+    pub counted_slowest_s: f64,
+    pub counted_mean_s: f64,
     /// Seconds of all ranks' work (steps and balancing rebuilds), summed.
     pub rank_cpu_s: f64,
     pub ghosts_sum: f64,
-    /// Balancing time: partition + slowest rank's migration + slowest rank's rebuild.
+    /// Balancing time: partition + slowest rank's migration + slowest rank's rebuild,
+    /// measured and modelled.
     pub lb_time_s: f64,
+    pub counted_lb_s: f64,
     pub migrated_lb: u64,
-    /// Largest load imbalance of a sampling interval.
+    /// Largest load imbalance of a sampling interval (measured).
     pub imbalance_max: f64,
+    /// Time lost to imbalance since the last rebalance: the sum over steps of the slowest
+    /// minus the mean rank's modelled seconds (the cost-aware scheme's trigger).
+    pub counted_lost_s: f64,
+    /// Per rank, measured seconds by stage over the run (integrate, forces, neighbour,
+    /// exchange, other), for the timing breakdown.
+    pub stage_totals: Vec<[f64; 5]>,
     interval_cpu: Vec<f64>,
     interval_slowest: f64,
     interval_mean: f64,
+    /// Per rank, the counts and measured stage seconds of the interval (with `collect`).
+    collect: bool,
+    interval_counts: Vec<Counts>,
+    interval_stages: Vec<StageSeconds>,
+    pub samples: Vec<Sample>,
 }
 
 /// The figures of one sampling interval (see `Ledger::take_interval`).
@@ -40,44 +113,101 @@ pub struct Interval {
 }
 
 impl Ledger {
-    pub fn new(ranks: usize) -> Self {
+    pub fn new(ranks: usize, model: CostModel, partitioner: &str, cells: usize) -> Self {
         Ledger {
+            model,
+            partitioner: partitioner.to_string(),
+            cells: cells as f64,
+            particle_steps: 0,
+            slowest_s: 0.0,
+            mean_s: 0.0,
+            counted_slowest_s: 0.0,
+            counted_mean_s: 0.0,
+            rank_cpu_s: 0.0,
+            ghosts_sum: 0.0,
+            lb_time_s: 0.0,
+            counted_lb_s: 0.0,
+            migrated_lb: 0,
             imbalance_max: 1.0,
+            counted_lost_s: 0.0,
+            stage_totals: vec![[0.0; 5]; ranks],
             interval_cpu: vec![0.0; ranks],
-            ..Ledger::default()
+            interval_slowest: 0.0,
+            interval_mean: 0.0,
+            collect: false,
+            interval_counts: vec![Counts::zero(); ranks],
+            interval_stages: vec![StageSeconds::default(); ranks],
+            samples: Vec::new(),
         }
     }
 
-    /// Modelled parallel time so far: slowest rank per step plus balancing.
+    /// Keep every rank's counts and stage seconds of every sampling interval as a sample
+    /// for the cost model's fit.
+    pub fn collect_samples(&mut self) {
+        self.collect = true;
+    }
+
+    /// Modelled parallel time so far: slowest rank per step plus balancing (measured).
     pub fn modelled_s(&self) -> f64 {
         self.slowest_s + self.lb_time_s
     }
 
+    /// Counted parallel time so far: the same from the ranks' modelled seconds.
+    pub fn counted_s(&self) -> f64 {
+        self.counted_slowest_s + self.counted_lb_s
+    }
+
     /// Time-weighted mean imbalance: sum over steps of the slowest rank over the mean rank.
     pub fn imbalance_mean(&self) -> f64 {
-        if self.mean_s > 0.0 {
-            self.slowest_s / self.mean_s
-        } else {
-            1.0
-        }
+        ratio(self.slowest_s, self.mean_s)
+    }
+
+    /// The same over modelled seconds.
+    pub fn counted_imbalance_mean(&self) -> f64 {
+        ratio(self.counted_slowest_s, self.counted_mean_s)
+    }
+
+    /// The modelled seconds of a rebalance moving `migrants` particles (the most any rank
+    /// sent or adopted) and rebuilding `rebuilt` (the most any rank binned).
+    pub fn counted_event_s(&self, ranks: usize, migrants: f64, rebuilt: f64) -> f64 {
+        let b = &self.model.balance;
+        b.partition_seconds(&self.partitioner, self.cells, ranks as f64)
+            .unwrap_or(0.0)
+            + b.migration_seconds(migrants)
+            + b.rebuild_seconds(rebuilt)
     }
 
     /// Books one step's rows (rank order) and, if the step rebalanced, completes its event
-    /// with the slowest process's partition and the slowest rank's migration and rebuild.
+    /// with the slowest process's partition and the slowest rank's migration and rebuild,
+    /// measured and modelled.
     pub(super) fn book(&mut self, rows: &[RankRow], event: Option<&mut LbEvent>) {
-        let mut max = 0.0f64;
-        let mut sum = 0.0;
-        let mut ghosts = 0.0;
+        let (mut max, mut sum, mut cmax, mut csum, mut ghosts) = (0.0f64, 0.0, 0.0f64, 0.0, 0.0);
         for (k, row) in rows.iter().enumerate() {
+            let counts = row_counts(row);
+            let counted = self.model.step_cost(&counts);
             max = max.max(row[0]);
             sum += row[0];
-            ghosts += row[1];
+            cmax = cmax.max(counted);
+            csum += counted;
+            ghosts += counts[Feature::Ghosts];
             self.interval_cpu[k] += row[0];
-            self.rank_cpu_s += row[2] + row[3];
+            self.rank_cpu_s += row[1] + row[2];
+            for (t, x) in self.stage_totals[k].iter_mut().zip(&row[STAGES..]) {
+                *t += x;
+            }
+            if self.collect {
+                self.interval_counts[k] += counts;
+                for (s, x) in self.interval_stages[k].0.iter_mut().zip(&row[STAGES..]) {
+                    *s += x;
+                }
+            }
         }
         let n = rows.len() as f64;
         self.slowest_s += max;
         self.mean_s += sum / n;
+        self.counted_slowest_s += cmax;
+        self.counted_mean_s += csum / n;
+        self.counted_lost_s += cmax - csum / n;
         self.interval_slowest += max;
         self.interval_mean += sum / n;
         self.rank_cpu_s += sum;
@@ -85,22 +215,43 @@ impl Ledger {
         if let Some(ev) = event {
             let slowest = |k: usize| rows.iter().map(|r| r[k]).fold(0.0, f64::max);
             // Every process partitioned (the same map): the slowest one is the event's cost.
-            ev.partition_s = slowest(4);
-            ev.migration_s = slowest(2);
-            ev.rebuild_s = slowest(3);
+            ev.partition_s = slowest(3);
+            ev.migration_s = slowest(1);
+            ev.rebuild_s = slowest(2);
+            ev.counted_s = self.counted_event_s(rows.len(), slowest(4), slowest(5));
+            ev.rebuilt_particles = rows.iter().map(|r| r[5]).sum::<f64>() as u64;
             self.lb_time_s += ev.partition_s + ev.migration_s + ev.rebuild_s;
+            self.counted_lb_s += ev.counted_s;
             self.migrated_lb += ev.migrated_particles;
+            self.counted_lost_s = 0.0;
         }
     }
 
-    /// The interval since the last call, and a fresh one.
-    pub fn take_interval(&mut self) -> Interval {
+    /// The interval since the last call, and a fresh one; with `collect`, its samples
+    /// labelled `group`.
+    pub fn take_interval(&mut self, group: &str) -> Interval {
         let ranks = self.interval_cpu.len();
         let per_rank = std::mem::replace(&mut self.interval_cpu, vec![0.0; ranks]);
         let slowest = std::mem::take(&mut self.interval_slowest);
         let mean = std::mem::take(&mut self.interval_mean);
-        let imbalance = if mean > 0.0 { slowest / mean } else { 1.0 };
+        let imbalance = ratio(slowest, mean);
         self.imbalance_max = self.imbalance_max.max(imbalance);
+        if self.collect {
+            let counts = std::mem::replace(&mut self.interval_counts, vec![Counts::zero(); ranks]);
+            let stages = std::mem::replace(
+                &mut self.interval_stages,
+                vec![StageSeconds::default(); ranks],
+            );
+            for (c, s) in counts.into_iter().zip(stages) {
+                if c[Feature::Steps] > 0.0 {
+                    self.samples.push(Sample {
+                        group: group.to_string(),
+                        counts: c,
+                        seconds: s,
+                    });
+                }
+            }
+        }
         Interval {
             per_rank,
             imbalance,
@@ -108,30 +259,34 @@ impl Ledger {
     }
 }
 
+fn ratio(a: f64, b: f64) -> f64 {
+    if b > 0.0 {
+        a / b
+    } else {
+        1.0
+    }
+}
+
 /// This step's figures of every rank, in rank order (one allgather under MPI).
 pub(super) fn rank_rows<T: Transport>(dom: &mut Domain<T>, partition_s: f64) -> Vec<RankRow> {
-    let row = |r: &Rank| -> RankRow {
-        [
-            r.work.cpu_s,
-            r.work.ghosts as f64,
-            r.lb_migration_s,
-            r.lb_rebuild_s,
-            partition_s,
-        ]
-    };
     if !dom.distributed() {
-        return dom.ranks.iter().map(row).collect();
+        return dom.ranks.iter().map(|r| row_of(r, partition_s)).collect();
     }
     let local: Vec<Vec<u8>> = dom
         .ranks
         .iter()
-        .map(|r| row(r).iter().flat_map(|x| x.to_le_bytes()).collect())
+        .map(|r| {
+            row_of(r, partition_s)
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect()
+        })
         .collect();
     dom.transport
         .allgather(local)
         .iter()
         .map(|b| {
-            let mut out = [0.0; 5];
+            let mut out = [0.0; ROW];
             for (x, c) in out.iter_mut().zip(b.chunks_exact(8)) {
                 *x = f64::from_le_bytes(c.try_into().expect("8 bytes"));
             }

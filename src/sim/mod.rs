@@ -35,7 +35,7 @@ pub use driver::{run, run_with};
 pub use error::SimError;
 pub use insertion::Inserter;
 pub use ledger::Ledger;
-pub use records::{RunSummary, StepRecord, MODELLED_NOTE, MPI_NOTE};
+pub use records::{RunSummary, StepRecord, COUNTED_NOTE, MODELLED_NOTE, MPI_NOTE};
 pub use simulation::{Simulation, StepOutcome};
 
 /// Options of one `dembal sim` run.
@@ -53,6 +53,9 @@ pub struct SimOptions {
     /// The trace's interval (seconds); `None`: the scheme's balancing interval if it has
     /// one, else `output.every`.
     pub trace_every: Option<f64>,
+    /// The cost model for the counted times (default: the committed one,
+    /// `cost::CostModel::default_model`).
+    pub cost_model: Option<crate::cost::CostModel>,
 }
 
 pub struct SimOutcome {

@@ -40,6 +40,8 @@ pub struct StepRecord {
     pub ghosts: usize,
     /// Modelled parallel time so far (see `RunSummary::modelled_parallel_s`).
     pub modelled_s: f64,
+    /// Counted parallel time so far (see `RunSummary::counted_parallel_s`).
+    pub counted_s: f64,
     pub lb_count: usize,
     /// Particles removed so far for leaving the scene.
     pub removed_particles: u64,
@@ -75,6 +77,27 @@ pub struct RunSummary {
     /// Sum over steps of the slowest rank's thread CPU time, plus the balancing time.
     pub modelled_parallel_s: f64,
     pub modelled_parallel_note: String,
+    /// Sum over steps of the slowest rank's modelled seconds (cost model applied to its
+    /// counted work), plus the balancing events' modelled cost: deterministic, the same on
+    /// every run and machine for the same scene and cost model.
+    pub counted_parallel_s: f64,
+    pub counted_parallel_note: String,
+    /// The balancing events' modelled cost, summed.
+    pub counted_lb_s: f64,
+    /// Sum over steps of the slowest over the mean rank's modelled seconds.
+    pub counted_imbalance_mean: f64,
+    /// Measured seconds by stage, the mean over ranks of each rank's total (integrate,
+    /// forces, neighbour, exchange, other), and the slowest rank's (the timing breakdown).
+    pub stage_integrate_s: f64,
+    pub stage_forces_s: f64,
+    pub stage_neighbour_s: f64,
+    pub stage_exchange_s: f64,
+    pub stage_other_s: f64,
+    pub stage_integrate_max_s: f64,
+    pub stage_forces_max_s: f64,
+    pub stage_neighbour_max_s: f64,
+    pub stage_exchange_max_s: f64,
+    pub stage_other_max_s: f64,
     /// Thread CPU seconds of all ranks' work (steps and balancing rebuilds), summed.
     pub rank_cpu_s: f64,
     pub lb_count: usize,
@@ -110,6 +133,8 @@ pub struct RunSummary {
 
 pub const MODELLED_NOTE: &str =
     "modelled from per-rank thread CPU time: sum over steps of the slowest rank plus balancing time";
+pub const COUNTED_NOTE: &str =
+    "counted: the cost model applied to each rank's counted work, sum over steps of the slowest rank plus the modelled balancing cost";
 pub const MPI_NOTE: &str =
     "measured under MPI from per-rank wall clocks: sum over steps of the slowest rank's compute (communication wait excluded) plus balancing time";
 
@@ -127,7 +152,9 @@ impl<T: Transport> Simulation<'_, T> {
         let Interval {
             per_rank: iv,
             imbalance: load_imbalance,
-        } = self.ledger.take_interval();
+        } = self
+            .ledger
+            .take_interval(&format!("{} R={}", self.scene.name, self.balancer.ranks));
         let n = iv.len() as f64;
         let ghosts: Vec<f64> = self
             .dom
@@ -155,6 +182,7 @@ impl<T: Transport> Simulation<'_, T> {
             weight_imbalance: imbalance(&loads),
             ghosts,
             modelled_s: self.modelled_s(),
+            counted_s: self.ledger.counted_s(),
             lb_count: self.lb_events.len(),
             removed_particles: self.dom.removed(),
             metrics,
@@ -230,6 +258,14 @@ impl<T: Transport> Simulation<'_, T> {
         let series: Vec<(f64, &Metrics)> = records.iter().map(|r| (r.time, &r.metrics)).collect();
         metrics.extend(cases::series_summary(scene.case, &series, scene.end_time));
         let mpi = self.dom.transport.wall_clocks();
+        let totals = &self.ledger.stage_totals;
+        let stage = |k: usize| -> (f64, f64) {
+            let n = totals.len().max(1) as f64;
+            (
+                totals.iter().map(|t| t[k]).sum::<f64>() / n,
+                totals.iter().map(|t| t[k]).fold(0.0, f64::max),
+            )
+        };
         RunSummary {
             scene: scene.name.clone(),
             particles: n,
@@ -249,6 +285,20 @@ impl<T: Transport> Simulation<'_, T> {
             partitioner: self.balancer.partitioner_name().to_string(),
             modelled_parallel_s: self.modelled_s(),
             modelled_parallel_note: if mpi { MPI_NOTE } else { MODELLED_NOTE }.to_string(),
+            counted_parallel_s: self.ledger.counted_s(),
+            counted_parallel_note: COUNTED_NOTE.to_string(),
+            counted_lb_s: self.ledger.counted_lb_s,
+            counted_imbalance_mean: self.ledger.counted_imbalance_mean(),
+            stage_integrate_s: stage(0).0,
+            stage_forces_s: stage(1).0,
+            stage_neighbour_s: stage(2).0,
+            stage_exchange_s: stage(3).0,
+            stage_other_s: stage(4).0,
+            stage_integrate_max_s: stage(0).1,
+            stage_forces_max_s: stage(1).1,
+            stage_neighbour_max_s: stage(2).1,
+            stage_exchange_max_s: stage(3).1,
+            stage_other_max_s: stage(4).1,
             rank_cpu_s: self.ledger.rank_cpu_s,
             lb_count: self.lb_events.len(),
             lb_time_s: self.ledger.lb_time_s,

@@ -72,6 +72,7 @@ impl<'a, T: Transport> Simulation<'a, T> {
         )
         .map_err(SimError::Partition)?;
         let (owner, _) = balancer.initial().map_err(SimError::Partition)?;
+        let grid_cells = grid.n_cells();
         let decomp = Decomposition::new(grid, b.ranks, owner);
         let mut dom = Domain::new(phys.clone(), decomp, transport, threads);
         dom.insert(&scene.particles);
@@ -81,7 +82,12 @@ impl<'a, T: Transport> Simulation<'a, T> {
             balancer,
             inserter: Inserter::new(scene),
             lb_events: Vec::new(),
-            ledger: Ledger::new(b.ranks),
+            ledger: Ledger::new(
+                b.ranks,
+                crate::cost::CostModel::default_model(),
+                &b.partitioner,
+                grid_cells,
+            ),
         };
         sim.insert_due(0)?;
         sim.dom.prime();

@@ -141,7 +141,9 @@ impl Rd<'_> {
         u32::try_from(v).map_err(|_| format!("cell index {v} out of range at byte {}", self.at))
     }
     fn f64(&mut self) -> Result<f64, String> {
-        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(f64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
 }
 
@@ -153,11 +155,13 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
     }
     let version = u32::from_le_bytes(r.take(4)?.try_into().expect("4 bytes"));
     if version != VERSION {
-        return Err(format!("trace version {version}; this dembal reads version {VERSION}"));
+        return Err(format!(
+            "trace version {version}; this dembal reads version {VERSION}"
+        ));
     }
     let len = u32::from_le_bytes(r.take(4)?.try_into().expect("4 bytes")) as usize;
-    let json: serde_json::Value = serde_json::from_slice(r.take(len)?)
-        .map_err(|e| format!("header is not JSON: {e}"))?;
+    let json: serde_json::Value =
+        serde_json::from_slice(r.take(len)?).map_err(|e| format!("header is not JSON: {e}"))?;
     let num = |k: &str| {
         json[k]
             .as_f64()
@@ -262,8 +266,7 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
 
 /// Reads the trace at `path`.
 pub fn read(path: &Path) -> Result<Trace, String> {
-    let bytes =
-        std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 
@@ -325,7 +328,14 @@ mod tests {
                 cell_size: 0.01,
                 steps: 100,
             },
-            intervals: vec![iv.clone(), Interval { first: 101, last: 200, ..iv }],
+            intervals: vec![
+                iv.clone(),
+                Interval {
+                    first: 101,
+                    last: 200,
+                    ..iv
+                },
+            ],
         }
     }
 
