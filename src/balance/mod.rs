@@ -166,6 +166,10 @@ pub struct LbEvent {
     pub rebuild_s: f64,
     /// Particles (owned and ghosts, over all ranks) the rebuild binned.
     pub rebuilt_particles: u64,
+    /// The most particles one rank sent or adopted, and the most one rank rebuilt (what
+    /// the slowest rank's migration and rebuild times scale with).
+    pub migrants_max: u64,
+    pub rebuilt_max: u64,
     /// The event's modelled cost (cost model: partition, slowest rank's migration and
     /// rebuild), the counted counterpart of partition_s + migration_s + rebuild_s.
     pub counted_s: f64,
@@ -296,6 +300,8 @@ impl Balancer {
             migration_s: 0.0,
             rebuild_s: 0.0,
             rebuilt_particles: 0,
+            migrants_max: 0,
+            rebuilt_max: 0,
             counted_s: 0.0,
         };
         Ok(Some(Rebalance {

@@ -203,6 +203,8 @@ pub fn replay(
             let mut ev = rb.event;
             ev.migrated_particles = moved;
             ev.rebuilt_particles = reb.iter().sum::<f64>() as u64;
+            ev.migrants_max = most(&mig) as u64;
+            ev.rebuilt_max = most(&reb) as u64;
             ev.counted_s = b
                 .partition_seconds(&balance.partitioner, n_cells as f64, balance.ranks as f64)
                 .unwrap_or(0.0)

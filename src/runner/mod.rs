@@ -3,6 +3,7 @@
 //! `results` for the tables. It knows specs and files, never physics: a scene key is a dotted
 //! path that `config` validates, and a run is one call of `sim::run`.
 
+pub mod calibrate;
 pub mod exec;
 pub mod identity;
 pub mod slurm;

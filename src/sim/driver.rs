@@ -41,6 +41,9 @@ pub fn run_with<T: Transport>(
     if let Some(m) = &opts.cost_model {
         sim.ledger.model = m.clone();
     }
+    if opts.collect_samples {
+        sim.ledger.collect_samples();
+    }
     let sample_every = steps_in(scene.output.every, dt).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
     let vtu_every = steps_in(scene.output.vtu_every, dt).max(1);
@@ -135,5 +138,6 @@ pub fn run_with<T: Transport>(
         steps: records,
         lb_events: sim.lb_events,
         trace,
+        samples: std::mem::take(&mut sim.ledger.samples),
     })
 }

@@ -220,6 +220,8 @@ impl Ledger {
             ev.rebuild_s = slowest(2);
             ev.counted_s = self.counted_event_s(rows.len(), slowest(4), slowest(5));
             ev.rebuilt_particles = rows.iter().map(|r| r[5]).sum::<f64>() as u64;
+            ev.migrants_max = slowest(4) as u64;
+            ev.rebuilt_max = slowest(5) as u64;
             self.lb_time_s += ev.partition_s + ev.migration_s + ev.rebuild_s;
             self.counted_lb_s += ev.counted_s;
             self.migrated_lb += ev.migrated_particles;

@@ -56,6 +56,9 @@ pub struct SimOptions {
     /// The cost model for the counted times (default: the committed one,
     /// `cost::CostModel::default_model`).
     pub cost_model: Option<crate::cost::CostModel>,
+    /// Keep every rank's counts and measured stage seconds of every sampling interval
+    /// (`SimOutcome::samples`, for `dembal calibrate`).
+    pub collect_samples: bool,
 }
 
 pub struct SimOutcome {
@@ -64,6 +67,8 @@ pub struct SimOutcome {
     pub lb_events: Vec<LbEvent>,
     /// The trace recorded (with `SimOptions::trace`): its size in bytes and intervals.
     pub trace: Option<(u64, usize)>,
+    /// With `SimOptions::collect_samples`: the cost model's fit samples.
+    pub samples: Vec<crate::cost::Sample>,
 }
 
 /// Threads the virtual ranks run on: `DEMBAL_THREADS` if set, else 1. Only wall-clock speed
