@@ -2,8 +2,8 @@
 //! with the particle fields, and a `.pvd` collection listing the frames with their times.
 
 use crate::dem::Particles;
-use std::fmt::Write as _;
 use crate::util::atomic_write;
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// A series of frames in one folder.

@@ -40,8 +40,8 @@
 //! - Every run's scene is loaded and validated by `plan` before anything runs.
 
 use super::identity::run_id;
-use crate::util::text::canonical_json;
 use crate::config::{self, overrides, ConfigError, Scene};
+use crate::util::text::canonical_json;
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
