@@ -625,7 +625,7 @@ impl<'a, T: Transport> Simulation<'a, T> {
 
     /// The case's figures of the current state (collective under MPI).
     fn case_metrics(&mut self) -> Metrics {
-        if self.scene.case == crate::config::scene::CaseKind::Generic {
+        if self.scene.case == crate::cases::CaseKind::Generic {
             return Metrics::new();
         }
         let mut p = crate::dem::Particles::default();

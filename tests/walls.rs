@@ -728,7 +728,8 @@ fn beverloo_slot_rate() {
 fn case_presets_are_valid_scenes() {
     // The six presets of the drum, silo and V-blender resolve (walls, time step under the
     // stability limit, [balance] keys), each with its case metrics.
-    use dembal::config::scene::{load_scene, CaseKind};
+    use dembal::cases::CaseKind;
+    use dembal::config::scene::load_scene;
     for (name, case) in [
         ("drum", CaseKind::Drum),
         ("drum-small", CaseKind::Drum),

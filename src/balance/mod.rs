@@ -10,6 +10,7 @@
 //! the sum of its cells' weights; the dynamic scheme rebalances when
 //! L_max - L_min > threshold * L_avg.
 
+use crate::util::choice::{impl_choice, Choice};
 use partitioners::{grid, CsrGraph, PartitionError, PartitionInfo, Partitioner, Problem};
 use serde::Serialize;
 
@@ -20,22 +21,10 @@ pub enum WeightModel {
     Quadratic,
 }
 
-impl WeightModel {
-    pub const NAMES: &'static [&'static str] = &["linear", "quadratic"];
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "linear" => Some(Self::Linear),
-            "quadratic" => Some(Self::Quadratic),
-            _ => None,
-        }
-    }
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::Linear => "linear",
-            Self::Quadratic => "quadratic",
-        }
-    }
-}
+impl_choice!(WeightModel, "weight model", {
+    Linear => "linear",
+    Quadratic => "quadratic",
+});
 
 /// A weight model with its coefficients.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -71,16 +60,35 @@ pub enum Scheme {
 }
 
 impl Scheme {
-    pub const NAMES: &'static [&'static str] = &["none", "once", "frequent", "dynamic"];
-    pub fn name(&self) -> &'static str {
+    /// Which scheme this is, without its times.
+    pub fn kind(&self) -> SchemeKind {
         match self {
-            Scheme::None => "none",
-            Scheme::Once { .. } => "once",
-            Scheme::Frequent { .. } => "frequent",
-            Scheme::Dynamic { .. } => "dynamic",
+            Scheme::None => SchemeKind::None,
+            Scheme::Once { .. } => SchemeKind::Once,
+            Scheme::Frequent { .. } => SchemeKind::Frequent,
+            Scheme::Dynamic { .. } => SchemeKind::Dynamic,
         }
     }
+    pub fn name(&self) -> &'static str {
+        self.kind().name()
+    }
 }
+
+/// A scheme by name alone: what `balance.scheme` chooses (its times are keys of their own).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SchemeKind {
+    None,
+    Once,
+    Frequent,
+    Dynamic,
+}
+
+impl_choice!(SchemeKind, "scheme", {
+    None => "none",
+    Once => "once",
+    Frequent => "frequent",
+    Dynamic => "dynamic",
+});
 
 /// Why the weights are looked at this step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

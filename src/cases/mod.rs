@@ -8,10 +8,28 @@ pub mod packing;
 pub mod silo;
 pub mod vblender;
 
-use crate::config::scene::CaseKind;
 use crate::dem::walls::Wall;
 use crate::dem::{system::kinetic_energy, Particles, Store};
+use crate::util::choice::impl_choice;
 use std::collections::BTreeMap;
+
+/// The scene metrics family (a scene's `case`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CaseKind {
+    Packing,
+    Generic,
+    Drum,
+    Silo,
+    Vblender,
+}
+
+impl_choice!(CaseKind, "case", {
+    Packing => "packing",
+    Generic => "generic",
+    Drum => "drum",
+    Silo => "silo",
+    Vblender => "vblender",
+});
 
 pub type Metrics = BTreeMap<String, f64>;
 

@@ -1,7 +1,9 @@
-//! Reading files: scenes (and later experiments). Two levels, ripgrep-style: raw serde structs
-//! that mirror the file (unknown keys rejected), then a resolve step that validates every value
-//! and produces plain types the simulator uses without guessing. Every error names the file,
-//! the key and what is allowed, and comes before any work starts.
+//! Reading scene files: `scene` turns a scene TOML (with its `--set` overrides, `overrides`)
+//! into a validated `Scene`; `ConfigError` and `from_value` serve every file reader, the
+//! experiment files of `runner` too. Two levels, ripgrep-style: raw serde structs that mirror
+//! the file (unknown keys rejected), then a resolve step that validates every value and
+//! produces plain types the simulator uses without guessing. Every error names the file, the
+//! key and what is allowed, and comes before any work starts.
 
 pub mod overrides;
 pub mod scene;
@@ -16,6 +18,17 @@ pub struct ConfigError {
     pub file: String,
     pub key: String,
     pub message: String,
+}
+
+impl ConfigError {
+    /// An error at `key` of `file` (an empty key: the file as a whole).
+    pub fn new(file: &str, key: impl Into<String>, message: impl Into<String>) -> Self {
+        ConfigError {
+            file: file.to_string(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
 }
 
 impl fmt::Display for ConfigError {
@@ -48,11 +61,7 @@ pub fn from_value<T: serde::de::DeserializeOwned>(
             None if path == "." => String::new(),
             None => path,
         };
-        ConfigError {
-            file: file.to_string(),
-            key,
-            message: inner.trim().to_string(),
-        }
+        ConfigError::new(file, key, inner.trim())
     })
 }
 

@@ -28,11 +28,7 @@ pub fn apply(
     key: &str,
     value: toml::Value,
 ) -> Result<(), ConfigError> {
-    let err = |m: String| ConfigError {
-        file: file.to_string(),
-        key: key.to_string(),
-        message: m,
-    };
+    let err = |m: String| ConfigError::new(file, key, m);
     let parts: Vec<&str> = key.split('.').collect();
     let mut cur = doc;
     for (n, part) in parts.iter().enumerate() {
@@ -69,11 +65,7 @@ pub fn apply(
 /// Applies a list of `key=value` strings.
 pub fn apply_all(file: &str, doc: &mut toml::Value, sets: &[String]) -> Result<(), ConfigError> {
     for s in sets {
-        let (k, v) = parse(s).map_err(|m| ConfigError {
-            file: file.to_string(),
-            key: String::new(),
-            message: m,
-        })?;
+        let (k, v) = parse(s).map_err(|m| ConfigError::new(file, "", m))?;
         apply(file, doc, &k, v)?;
     }
     Ok(())

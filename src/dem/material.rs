@@ -1,6 +1,8 @@
 //! Materials and the pair table: every constant of a contact law that depends only on the two
 //! materials is computed once at setup, so the force loop reads one small struct per pair.
 
+use crate::util::choice::impl_choice;
+
 /// Which rolling-resistance sub-model a material pair uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum RollingLaw {
@@ -14,18 +16,12 @@ pub enum RollingLaw {
     Epsd,
 }
 
-impl RollingLaw {
-    pub const NAMES: &'static [&'static str] = &["none", "constant", "viscous", "epsd"];
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "none" => Some(Self::None),
-            "constant" => Some(Self::Constant),
-            "viscous" => Some(Self::Viscous),
-            "epsd" => Some(Self::Epsd),
-            _ => None,
-        }
-    }
-}
+impl_choice!(RollingLaw, "rolling model", {
+    None => "none",
+    Constant => "constant",
+    Viscous => "viscous",
+    Epsd => "epsd",
+});
 
 /// The tangential law of every contact of a scene (`contact.tangential`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -37,16 +33,10 @@ pub enum TangentialModel {
     None,
 }
 
-impl TangentialModel {
-    pub const NAMES: &'static [&'static str] = &["history", "none"];
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "history" => Some(Self::History),
-            "none" => Some(Self::None),
-            _ => None,
-        }
-    }
-}
+impl_choice!(TangentialModel, "tangential model", {
+    History => "history",
+    None => "none",
+});
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
@@ -57,6 +47,13 @@ pub struct Material {
     pub restitution: f64,
     pub friction: f64,
     pub rolling_friction: f64,
+}
+
+impl Material {
+    /// Mass of a sphere of this material.
+    pub fn sphere_mass(&self, radius: f64) -> f64 {
+        self.density * 4.0 / 3.0 * std::f64::consts::PI * radius * radius * radius
+    }
 }
 
 /// Contact constants of one material pair (physics.md, "Effective properties").

@@ -1,13 +1,15 @@
 //! Small shared helpers with no physics in them, which every room may use (the bottom floor:
 //! it imports nothing of the crate): a seeded random generator, the state digest, process
 //! measurements (thread CPU time, peak memory), atomic file writes (`files`), canonical text of
-//! values and column names (`text`) and the one rule that turns simulated time into steps
-//! (`time`).
+//! values and column names (`text`), the one rule that turns simulated time into steps
+//! (`time`) and the one pattern for values chosen by name (`choice`).
 
+pub mod choice;
 pub mod files;
 pub mod text;
 pub mod time;
 
+pub use choice::Choice;
 pub use files::atomic_write;
 pub use time::steps_in;
 

@@ -1,0 +1,144 @@
+//! `[balance]`: rank count, partitioner, background cell size, cell weights and the balancing
+//! scheme, with the paper's defaults.
+
+use super::check::Check;
+use super::raw::RawBalance;
+use crate::balance::{Scheme, SchemeKind, WeightModel, Weights};
+use crate::config::ConfigError;
+use crate::dem::neighbour::CellGrid;
+use crate::dem::Physics;
+use crate::util::Choice;
+
+/// The resolved `[balance]` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Balance {
+    pub ranks: usize,
+    pub partitioner: String,
+    pub cell_size: f64,
+    pub weights: Weights,
+    pub scheme: Scheme,
+}
+
+/// Defaults of `[balance]`. The partitioner is the Morton curve because p4est, which Lethe
+/// (the paper's code) balances with, orders its octree along it. alpha/beta = 50 is the
+/// paper's best linear weight (figure 3: global minimum at alpha/beta = 50); the threshold 0.8
+/// is the value the paper uses for every dynamic run.
+pub const DEFAULT_PARTITIONER: &str = "sfc-morton";
+pub const DEFAULT_ALPHA: f64 = 50.0;
+pub const DEFAULT_BETA: f64 = 1.0;
+pub const DEFAULT_THRESHOLD: f64 = 0.8;
+
+/// A partitioner by its registry name. The registry stays in the partitioners crate
+/// (`partitioners::NAMES`, `by_name`); this only lets `balance.partitioner` be chosen like
+/// every other named choice.
+struct PartitionerName(&'static str);
+
+impl Choice for PartitionerName {
+    const WHAT: &'static str = "partitioner";
+    const NAMES: &'static [&'static str] = partitioners::NAMES;
+    fn parse(s: &str) -> Option<Self> {
+        partitioners::NAMES
+            .iter()
+            .find(|n| **n == s)
+            .map(|n| PartitionerName(n))
+    }
+    fn name(&self) -> &'static str {
+        self.0
+    }
+}
+
+pub(super) fn resolve(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Balance, ConfigError> {
+    let ranks = raw.ranks.unwrap_or(1);
+    if ranks < 1 {
+        return Err(c.err("balance.ranks", format!("= {ranks}: must be at least 1")));
+    }
+    let ranks = ranks as usize;
+    let partitioner = c.choice_or(
+        "balance.partitioner",
+        raw.partitioner.as_deref(),
+        PartitionerName(DEFAULT_PARTITIONER),
+    )?;
+    // A known name can still be compiled out of this build (METIS without its feature).
+    if let Err(e) = partitioners::by_name(partitioner.name()) {
+        return Err(c.err("balance.partitioner", e.to_string()));
+    }
+    let cutoff = 2.0 * phys.max_radius + phys.skin;
+    let cell_size = match raw.cell_size {
+        None => phys.neighbour_grid().size,
+        Some(v) => {
+            c.positive("balance.cell_size", v)?;
+            if v < cutoff {
+                return Err(c.err(
+                    "balance.cell_size",
+                    format!("= {v}: must be at least the neighbour cutoff 2 r_max + skin = {cutoff:e} m (the ghost layer is one cell)"),
+                ));
+            }
+            v
+        }
+    };
+    let cells = CellGrid::new(phys.bounds.0, phys.bounds.1, cell_size).n_cells();
+    if ranks > cells {
+        return Err(c.err(
+            "balance.ranks",
+            format!("= {ranks}: more ranks than background cells ({cells})"),
+        ));
+    }
+    let model = c.choice_or("balance.weight", raw.weight.as_deref(), WeightModel::Linear)?;
+    let alpha = raw.alpha.unwrap_or(DEFAULT_ALPHA);
+    let beta = raw.beta.unwrap_or(DEFAULT_BETA);
+    c.non_negative("balance.alpha", alpha)?;
+    c.non_negative("balance.beta", beta)?;
+    if alpha + beta <= 0.0 {
+        return Err(c.err(
+            "balance.alpha",
+            "alpha and beta are both 0: every cell would weigh nothing",
+        ));
+    }
+    Ok(Balance {
+        ranks,
+        partitioner: partitioner.name().to_string(),
+        cell_size,
+        weights: Weights { model, alpha, beta },
+        scheme: scheme(c, raw)?,
+    })
+}
+
+/// `balance.scheme` (default none) with the times it needs. Keys a scheme does not use are
+/// accepted and ignored, so an experiment matrix can vary `scheme` over a scene that sets
+/// `every`, `at` and `threshold` once.
+fn scheme(c: &Check, raw: &RawBalance) -> Result<Scheme, ConfigError> {
+    let kind = c.choice_or("balance.scheme", raw.scheme.as_deref(), SchemeKind::None)?;
+    let every = || -> Result<f64, ConfigError> {
+        let every = raw.every.ok_or_else(|| {
+            c.err(
+                "balance.every",
+                format!(
+                    "scheme \"{}\" needs `every` (simulated seconds)",
+                    kind.name()
+                ),
+            )
+        })?;
+        c.positive("balance.every", every)?;
+        Ok(every)
+    };
+    Ok(match kind {
+        SchemeKind::None => Scheme::None,
+        SchemeKind::Once => {
+            let at = raw.at.ok_or_else(|| {
+                c.err(
+                    "balance.at",
+                    "scheme \"once\" needs `at` (simulated seconds)",
+                )
+            })?;
+            c.non_negative("balance.at", at)?;
+            Scheme::Once { at }
+        }
+        SchemeKind::Frequent => Scheme::Frequent { every: every()? },
+        SchemeKind::Dynamic => {
+            let every = every()?;
+            let threshold = raw.threshold.unwrap_or(DEFAULT_THRESHOLD);
+            c.non_negative("balance.threshold", threshold)?;
+            Scheme::Dynamic { every, threshold }
+        }
+    })
+}

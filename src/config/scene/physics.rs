@@ -1,0 +1,125 @@
+//! The physics keys of a scene: the time step (`dt` or `dt_rayleigh`, checked against the
+//! stability limits), `gravity`, `[domain]`, `[neighbour]`, `[contact]` (rolling and
+//! tangential laws into the pair table) and `[safety]`. The limits themselves are computed in
+//! `dem::stability`; here a violation becomes an error naming the key that set the step.
+
+use super::check::Check;
+use super::raw::{RawContact, RawNeighbour, RawSafety, RawScene};
+use crate::config::ConfigError;
+use crate::dem::material::{Material, PairTable, RollingLaw, TangentialModel};
+use crate::dem::stability::StepLimits;
+use crate::dem::V3;
+use std::collections::BTreeMap;
+
+/// How a scene sets its time step.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum StepRequest {
+    /// `dt`, in seconds.
+    Seconds(f64),
+    /// `dt_rayleigh`, a fraction of the Rayleigh time (wins over `dt`).
+    RayleighFraction(f64),
+}
+
+/// `dt` or `dt_rayleigh`: one of them is needed, and the one that sets the step is positive.
+pub(super) fn step_request(c: &Check, raw: &RawScene) -> Result<StepRequest, ConfigError> {
+    match (raw.dt, raw.dt_rayleigh) {
+        (None, None) => Err(c.err(
+            "dt",
+            "missing: give dt (seconds) or dt_rayleigh (a fraction of the Rayleigh time)",
+        )),
+        (Some(dt), None) => {
+            c.positive("dt", dt)?;
+            Ok(StepRequest::Seconds(dt))
+        }
+        (_, Some(f)) => {
+            c.positive("dt_rayleigh", f)?;
+            Ok(StepRequest::RayleighFraction(f))
+        }
+    }
+}
+
+/// The time step the request gives under `limits`; above the safe limit it is refused (naming
+/// the key that set it) unless the scene says `allow_unsafe_dt`.
+pub(super) fn time_step(
+    c: &Check,
+    request: StepRequest,
+    limits: &StepLimits,
+    allow_unsafe_dt: bool,
+) -> Result<f64, ConfigError> {
+    let (dt, key) = match request {
+        StepRequest::RayleighFraction(f) => (f * limits.rayleigh_s, "dt_rayleigh"),
+        StepRequest::Seconds(dt) => (dt, "dt"),
+    };
+    if !allow_unsafe_dt {
+        if let Some(msg) = limits.check(dt) {
+            return Err(c.err(key, msg));
+        }
+    }
+    Ok(dt)
+}
+
+/// `gravity` (default 9.81 m/s^2 down z) and the `[domain]` box.
+pub(super) fn gravity_and_domain(c: &Check, raw: &RawScene) -> Result<(V3, (V3, V3)), ConfigError> {
+    let gravity = c.finite3("gravity", raw.gravity.unwrap_or([0.0, 0.0, -9.81]))?;
+    let bounds = c.region("domain", raw.domain.min, raw.domain.max)?;
+    Ok((gravity, bounds))
+}
+
+/// `[contact]`: the pair table of the materials, each pair with the rolling law of
+/// `contact.rolling` (default constant) unless `contact.pairs` names its own, and every contact
+/// with the tangential law of `contact.tangential` (default history).
+pub(super) fn contact(
+    c: &Check,
+    raw: &RawContact,
+    materials: &[Material],
+    index: &BTreeMap<String, u16>,
+) -> Result<PairTable, ConfigError> {
+    let default_law = c.choice_or(
+        "contact.rolling",
+        raw.rolling.as_deref(),
+        RollingLaw::Constant,
+    )?;
+    let rolling_damping = raw.rolling_damping.unwrap_or(0.3);
+    c.non_negative("contact.rolling_damping", rolling_damping)?;
+    let mut pair_laws = BTreeMap::new();
+    for (n, p) in raw.pairs.iter().enumerate() {
+        let key = format!("contact.pairs[{n}]");
+        let a = c.material(&format!("{key}.materials"), &p.materials[0], index)?;
+        let b = c.material(&format!("{key}.materials"), &p.materials[1], index)?;
+        let law: RollingLaw = c.choice(&format!("{key}.rolling"), &p.rolling)?;
+        pair_laws.insert((a.min(b), a.max(b)), law);
+    }
+    let tangential = c.choice_or(
+        "contact.tangential",
+        raw.tangential.as_deref(),
+        TangentialModel::History,
+    )?;
+    Ok(PairTable::new(materials, rolling_damping, |a, b| {
+        *pair_laws
+            .get(&(a.min(b) as u16, a.max(b) as u16))
+            .unwrap_or(&default_law)
+    })
+    .with_tangential(tangential))
+}
+
+/// `neighbour.skin`: the Verlet skin, default 0.2 of the largest diameter.
+pub(super) fn skin(c: &Check, raw: &RawNeighbour, r_max: f64) -> Result<f64, ConfigError> {
+    let skin = raw.skin.unwrap_or(0.4 * r_max);
+    c.positive("neighbour.skin", skin)?;
+    Ok(skin)
+}
+
+/// The step check's bounds from the fastest expected speed: the speed above which the run
+/// stops as exploded (`safety.max_speed`, default ten times that speed) and the kinetic
+/// energy per unit mass above which the integration has created energy (every particle at
+/// twice that speed: four times the energy the scene can supply).
+pub(super) fn step_check_bounds(
+    c: &Check,
+    raw: &RawSafety,
+    v_expected: f64,
+) -> Result<(f64, f64), ConfigError> {
+    let max_speed = raw.max_speed.unwrap_or(10.0 * v_expected);
+    c.positive("safety.max_speed", max_speed)?;
+    let energy_per_mass = 0.5 * (2.0 * v_expected).powi(2);
+    Ok((max_speed, energy_per_mass))
+}

@@ -1,0 +1,225 @@
+//! `[[walls]]`: each entry's shape checked and expanded into the walls it stands for (a
+//! cylinder into its mantle and caps, the V-blender into its arms and caps, a box into six
+//! planes), with the entry's material, rotation and active window shared by all of them.
+
+use super::check::Check;
+use super::raw::{RawRotation, RawWall};
+use crate::config::ConfigError;
+use crate::dem::walls::{box_planes, capped_cylinder, vblender, Motion, Rectangle, Shape, Wall};
+use std::collections::BTreeMap;
+
+/// Every wall of the scene, in file order; entry `n` without a name is called `<type><n>`,
+/// and the walls of a many-part entry `<name>.<part>`.
+pub(super) fn resolve(
+    c: &Check,
+    raw: &[RawWall],
+    index: &BTreeMap<String, u16>,
+) -> Result<Vec<Wall>, ConfigError> {
+    let mut walls = Vec::new();
+    for (n, w) in raw.iter().enumerate() {
+        let key = format!("walls[{n}]");
+        let (kind, parts) = shapes(c, &key, w)?;
+        let (name, material, rotate, active) = w.common();
+        let material = c.material(&format!("{key}.material"), material, index)?;
+        let motion = wall_motion(c, &key, rotate)?;
+        let active = wall_active(c, &key, active)?;
+        let base = name.clone().unwrap_or_else(|| format!("{kind}{n}"));
+        for (part, shape) in parts {
+            walls.push(Wall {
+                name: match part {
+                    None => base.clone(),
+                    Some(p) => format!("{base}.{p}"),
+                },
+                shape,
+                material,
+                motion: motion.clone(),
+                active,
+            });
+        }
+    }
+    if walls.len() > u16::MAX as usize {
+        return Err(c.err("walls", "too many walls"));
+    }
+    Ok(walls)
+}
+
+/// The type that names an unnamed entry, and the entry's shapes, each with the part name it
+/// adds to the entry's name (none for a one-part entry).
+type Parts = (&'static str, Vec<(Option<&'static str>, Shape)>);
+
+/// A wall entry's shapes, every key of its own type checked.
+fn shapes(c: &Check, key: &str, w: &RawWall) -> Result<Parts, ConfigError> {
+    let named = |names: &'static [&'static str], shapes: Vec<Shape>| {
+        names.iter().map(|p| Some(*p)).zip(shapes).collect()
+    };
+    Ok(match w {
+        RawWall::Plane { point, normal, .. } => {
+            let normal = c.unit(&format!("{key}.normal"), *normal)?;
+            let point = c.finite3(&format!("{key}.point"), *point)?;
+            ("plane", vec![(None, Shape::Plane { point, normal })])
+        }
+        RawWall::Cylinder {
+            ends, radius, caps, ..
+        } => {
+            let a = c.finite3(&format!("{key}.ends[0]"), ends[0])?;
+            let b = c.finite3(&format!("{key}.ends[1]"), ends[1])?;
+            if (b - a).norm() == 0.0 {
+                return Err(c.err(format!("{key}.ends"), "the two ends coincide"));
+            }
+            c.positive(&format!("{key}.radius"), *radius)?;
+            let shapes = capped_cylinder(a, b, *radius, caps.unwrap_or(true));
+            ("cylinder", named(&["mantle", "cap0", "cap1"], shapes))
+        }
+        RawWall::Rectangle {
+            centre,
+            normal,
+            u,
+            half_extents,
+            ..
+        } => {
+            let nrm = c.unit(&format!("{key}.normal"), *normal)?;
+            let u = c.unit(&format!("{key}.u"), *u)?;
+            c.perpendicular(&format!("{key}.u"), u, nrm, "the normal")?;
+            for (k, h) in half_extents.iter().enumerate() {
+                c.positive(&format!("{key}.half_extents[{k}]"), *h)?;
+            }
+            let shape = Shape::Rectangle(Rectangle {
+                centre: c.finite3(&format!("{key}.centre"), *centre)?,
+                normal: nrm,
+                u,
+                v: nrm.cross(&u),
+                half: *half_extents,
+            });
+            ("rectangle", vec![(None, shape)])
+        }
+        RawWall::Vblender {
+            apex,
+            bisector,
+            spread,
+            half_angle,
+            radius,
+            length,
+            ..
+        } => {
+            let apex = c.finite3(&format!("{key}.apex"), *apex)?;
+            let bis = c.unit(&format!("{key}.bisector"), *bisector)?;
+            let spr = c.unit(&format!("{key}.spread"), *spread)?;
+            c.perpendicular(&format!("{key}.spread"), spr, bis, "the bisector")?;
+            c.range(
+                &format!("{key}.half_angle"),
+                *half_angle,
+                1.0,
+                89.0,
+                "half-angle of the V in degrees, must be in [1, 89]",
+            )?;
+            c.positive(&format!("{key}.radius"), *radius)?;
+            c.positive(&format!("{key}.length"), *length)?;
+            let th = half_angle.to_radians();
+            // Each cap must lie wholly on its own arm's side of the mirror plane.
+            if length * th.sin() <= radius * th.cos() {
+                return Err(c.err(
+                    format!("{key}.length"),
+                    format!(
+                        "= {length}: too short for radius {radius} at {half_angle} degrees \
+                         (the caps would cross the mirror plane; need length > radius / tan(half_angle))"
+                    ),
+                ));
+            }
+            let shapes = vblender(apex, bis, spr, th, *radius, *length);
+            (
+                "vblender",
+                named(&["arm_a", "arm_b", "cap_a", "cap_b"], shapes),
+            )
+        }
+        RawWall::Box { min, max, .. } => {
+            let (a, b) = c.region(key, *min, *max)?;
+            let shapes = box_planes(a, b);
+            ("box", named(&["x-", "x+", "y-", "y+", "z-", "z+"], shapes))
+        }
+    })
+}
+
+impl RawWall {
+    /// The keys every wall type has: name, material, rotation and active window (a box has
+    /// neither of the last two: it is fixed and always there).
+    fn common(
+        &self,
+    ) -> (
+        &Option<String>,
+        &str,
+        Option<&RawRotation>,
+        Option<[f64; 2]>,
+    ) {
+        match self {
+            RawWall::Plane {
+                name,
+                material,
+                rotate,
+                active,
+                ..
+            }
+            | RawWall::Cylinder {
+                name,
+                material,
+                rotate,
+                active,
+                ..
+            }
+            | RawWall::Rectangle {
+                name,
+                material,
+                rotate,
+                active,
+                ..
+            }
+            | RawWall::Vblender {
+                name,
+                material,
+                rotate,
+                active,
+                ..
+            } => (name, material, rotate.as_ref(), *active),
+            RawWall::Box { name, material, .. } => (name, material, None, None),
+        }
+    }
+}
+
+/// A wall's `rotate = { point, axis, omega | rpm }`.
+fn wall_motion(c: &Check, key: &str, rotate: Option<&RawRotation>) -> Result<Motion, ConfigError> {
+    let Some(r) = rotate else {
+        return Ok(Motion::Fixed);
+    };
+    let omega = match (r.omega, r.rpm) {
+        (Some(w), None) => w,
+        (None, Some(rpm)) => rpm * 2.0 * std::f64::consts::PI / 60.0,
+        _ => {
+            return Err(c.err(
+                format!("{key}.rotate"),
+                "give exactly one of omega (rad/s) or rpm",
+            ))
+        }
+    };
+    if !omega.is_finite() {
+        return Err(c.err(format!("{key}.rotate"), "the rotation speed must be finite"));
+    }
+    let start = r.start.unwrap_or(0.0);
+    c.non_negative(&format!("{key}.rotate.start"), start)?;
+    Ok(Motion::Rotate {
+        point: c.finite3(&format!("{key}.rotate.point"), r.point)?,
+        axis: c.unit(&format!("{key}.rotate.axis"), r.axis)?,
+        omega,
+        start,
+    })
+}
+
+/// A wall's `active = [on, off]` window (default: always).
+fn wall_active(c: &Check, key: &str, active: Option<[f64; 2]>) -> Result<(f64, f64), ConfigError> {
+    match active {
+        None => Ok((f64::NEG_INFINITY, f64::INFINITY)),
+        Some([a, b]) if a < b => Ok((a, b)),
+        Some(v) => Err(c.err(
+            format!("{key}.active"),
+            format!("= {v:?}: need [on, off] with on < off"),
+        )),
+    }
+}
