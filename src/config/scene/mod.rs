@@ -124,24 +124,8 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
 mod tests {
     use super::parse_scene;
 
-    const SCENE: &str = r#"
-name = "one"
-dt = 1e-6
-end_time = 1e-3
-[domain]
-min = [0.0, 0.0, 0.0]
-max = [0.02, 0.02, 0.02]
-[materials.m]
-density = 1000.0
-youngs_modulus = 1.0e6
-poisson = 0.3
-restitution = 0.5
-friction = 0.4
-[[particles]]
-position = [0.01, 0.01, 0.01]
-radius = 0.001
-material = "m"
-"#;
+    const FILE: &str = "packing-quick.toml";
+    const SCENE: &str = include_str!("../../../experiments/scenes/packing-quick.toml");
 
     #[test]
     fn every_named_choice_refuses_an_unknown_name_with_the_allowed_ones() {
@@ -163,19 +147,24 @@ material = "m"
                  metis-kway, metis-recursive",
             ),
         ] {
-            let e = parse_scene("one.toml", SCENE, &[set.to_string()]).unwrap_err();
-            assert_eq!((e.file.as_str(), e.key.as_str()), ("one.toml", key), "{e}");
+            let e = parse_scene(FILE, SCENE, &[set.to_string()]).unwrap_err();
+            assert_eq!((e.file.as_str(), e.key.as_str()), (FILE, key), "{e}");
             assert_eq!(e.message, expected);
         }
     }
 
     #[test]
     fn absent_choices_take_their_defaults() {
+        use crate::balance::{Scheme, WeightModel};
         use crate::cases::CaseKind;
-        let sc = parse_scene("one.toml", SCENE, &[]).unwrap();
-        assert_eq!(sc.case, CaseKind::Generic);
-        assert_eq!(sc.balance.partitioner, super::DEFAULT_PARTITIONER);
-        let sc = parse_scene("one.toml", SCENE, &["case=\"packing\"".to_string()]).unwrap();
+        use crate::dem::material::TangentialModel;
+        let sc = parse_scene(FILE, SCENE, &[]).unwrap();
         assert_eq!(sc.case, CaseKind::Packing);
+        assert_eq!(sc.balance.partitioner, super::DEFAULT_PARTITIONER);
+        assert_eq!(sc.balance.weights.model, WeightModel::Linear);
+        assert_eq!(sc.balance.scheme, Scheme::None);
+        assert_eq!(sc.phys.table.tangential(), TangentialModel::History);
+        let sc = parse_scene(FILE, SCENE, &["case=\"generic\"".to_string()]).unwrap();
+        assert_eq!(sc.case, CaseKind::Generic);
     }
 }
