@@ -147,6 +147,23 @@ enum Cmd {
         #[arg(long = "cost-model", value_name = "FILE")]
         cost_model: Option<PathBuf>,
     },
+    /// Fit the cost model to measured time on this machine: run calibration scenes at
+    /// several rank counts, fit by non-negative least squares, print how well it predicts
+    /// held-out scenes, and write the cost file.
+    Calibrate {
+        /// Where to write the cost file.
+        #[arg(long, default_value = "assets/cost/default.toml")]
+        out: PathBuf,
+        /// Rank counts to run every scene at.
+        #[arg(long, value_delimiter = ',', default_values_t = [1usize, 4, 16])]
+        ranks: Vec<usize>,
+        /// Balancing (and sampling) intervals per run.
+        #[arg(long, default_value_t = 20)]
+        intervals: usize,
+        /// No per-run lines.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Run the physics verification suite and print its table.
     Validate {
         /// Print the results as JSON instead of a table.
@@ -331,6 +348,7 @@ fn run(cli: Cli) -> Result<()> {
                 cost_model: cost_model
                     .map(|p| dembal::cost::CostModel::load(&p))
                     .transpose()?,
+                ..Default::default()
             };
             if transport == TransportKind::Mpi {
                 return sim_mpi(&scene, &set, &opts, json);
@@ -576,6 +594,32 @@ fn run(cli: Cli) -> Result<()> {
                     s.replay_wall_s
                 );
             }
+            Ok(())
+        }
+        Cmd::Calibrate {
+            out,
+            ranks,
+            intervals,
+            quiet,
+        } => {
+            let root = std::env::current_dir()?;
+            let scenes = dembal::runner::calibrate::default_scenes(&root);
+            let c = dembal::runner::calibrate::calibrate(&scenes, &ranks, intervals, quiet)?;
+            let prov = dembal::results::provenance::Provenance::gather();
+            let header = format!(
+                "The cost model of dembal's counted times, fitted by `dembal calibrate` on a {}\n\
+                 at {} (git {}): {} rank-interval samples and {} balancing events from the\n\
+                 packing, drum, silo and V-blender calibration scenes at ranks {:?}.",
+                prov.cpu,
+                dembal::results::provenance::utc_now(),
+                prov.git_commit,
+                c.samples,
+                c.events,
+                ranks
+            );
+            c.model.save(&out, &header, Some(&c.fit))?;
+            print!("{}", c.report);
+            println!("wrote {}", out.display());
             Ok(())
         }
         Cmd::Validate { json } => {

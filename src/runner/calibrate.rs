@@ -75,6 +75,7 @@ pub fn default_scenes(root: &Path) -> Vec<CalibrationScene> {
 /// What a calibration measured.
 pub struct Calibration {
     pub model: CostModel,
+    pub fit: cost::FitReport,
     pub report: String,
     pub samples: usize,
     pub events: usize,
@@ -193,6 +194,7 @@ pub fn calibrate(
     let _ = writeln!(report, "\nFitted on every scene:\n{fit}\n{bfit}");
     Ok(Calibration {
         model: CostModel { stages, balance },
+        fit,
         report,
         samples: all.len(),
         events: events.len(),
