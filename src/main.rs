@@ -607,7 +607,7 @@ fn run(cli: Cli) -> Result<()> {
             let c = dembal::runner::calibrate::calibrate(&scenes, &ranks, intervals, quiet)?;
             let prov = dembal::results::provenance::Provenance::gather();
             let header = format!(
-                "The cost model of dembal's counted times, fitted by `dembal calibrate` on a {}\n\
+                "The cost model of dembal's counted times, fitted by `dembal calibrate` (CPU: {})\n\
                  at {} (git {}): {} rank-interval samples and {} balancing events from the\n\
                  packing, drum, silo and V-blender calibration scenes at ranks {:?}.",
                 prov.cpu,

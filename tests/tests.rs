@@ -2,6 +2,7 @@
 
 mod architecture;
 mod balance_input;
+mod counted;
 mod hard_cases;
 mod invariance;
 mod mpi;

@@ -1,0 +1,168 @@
+//! Counted work and trace replay: the counted parallel time is deterministic, and replaying a
+//! recorded trace gives what the live runs give (counted time within 1 %, the same number of
+//! rebalances, migrated particles within 4 % on this small bed) for every partitioner and scheme at several rank
+//! counts; a replay refuses what would be another trajectory.
+
+use dembal::config::scene::parse_scene;
+use dembal::cost::CostModel;
+use dembal::sim::{self, SimOptions};
+
+fn bed_scene(sets: &[String]) -> dembal::config::Scene {
+    parse_scene("<bed>", &crate::invariance::bed(""), sets).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn sets(v: &[&str]) -> Vec<String> {
+    v.iter().map(|s| s.to_string()).collect()
+}
+
+fn quiet() -> SimOptions {
+    SimOptions {
+        quiet: true,
+        vtu: Some(false),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn counted_time_is_the_same_bit_for_bit_on_every_run() {
+    let s = sets(&[
+        "balance.ranks=4",
+        "balance.scheme=\"frequent\"",
+        "balance.every=0.002",
+    ]);
+    let a = sim::run(&bed_scene(&s), &quiet()).expect("run").summary;
+    let b = sim::run(&bed_scene(&s), &quiet()).expect("run").summary;
+    assert!(a.counted_parallel_s > 0.0);
+    assert_eq!(
+        a.counted_parallel_s.to_bits(),
+        b.counted_parallel_s.to_bits()
+    );
+    assert_eq!(a.counted_lb_s.to_bits(), b.counted_lb_s.to_bits());
+    assert_eq!(a.state_digest, b.state_digest);
+    // The measured time is another matter: it is the machine's (not asserted equal).
+    assert!(a.modelled_parallel_s > 0.0 && b.modelled_parallel_s > 0.0);
+}
+
+#[test]
+fn the_committed_cost_model_loads_and_prices_work() {
+    let m = CostModel::default_model();
+    let c = dembal::cost::Counts::from_pairs(&[
+        (dembal::cost::Feature::Steps, 1.0),
+        (dembal::cost::Feature::Owned, 1000.0),
+        (dembal::cost::Feature::PairChecks, 6000.0),
+        (dembal::cost::Feature::Contacts, 2000.0),
+    ]);
+    let s = m.step_cost(&c);
+    // A thousand particles cost microseconds to milliseconds per step on any machine.
+    assert!(s > 1e-6 && s < 1e-2, "{s}");
+    for p in partitioners::NAMES {
+        assert!(
+            m.balance.partition_seconds(p, 1000.0, 8.0).is_some(),
+            "no partition cost for {p}"
+        );
+    }
+}
+
+#[test]
+fn replayed_configurations_match_their_live_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("bed.trace");
+    let rec = sim::run(
+        &bed_scene(&sets(&["balance.ranks=1", "balance.scheme=\"none\""])),
+        &SimOptions {
+            trace: Some(trace.clone()),
+            trace_every: Some(0.0005),
+            ..quiet()
+        },
+    )
+    .expect("recording run");
+    assert!(rec.trace.is_some_and(|(bytes, n)| bytes > 0 && n == 40));
+    let t = dembal::trace::file::read(&trace).expect("trace");
+    let model = CostModel::default_model();
+    let schemes = ["none", "once", "frequent", "dynamic"];
+    let mut worst: f64 = 0.0;
+    let mut worst_migration: f64 = 0.0;
+    let mut balanced = 0;
+    for (k, p) in partitioners::NAMES.iter().enumerate() {
+        for (j, scheme) in schemes.iter().enumerate() {
+            let ranks = [2, 4, 8][(k + j) % 3];
+            let weight = ["linear", "quadratic"][(k + j) % 2];
+            let s = sets(&[
+                &format!("balance.ranks={ranks}"),
+                &format!("balance.partitioner=\"{p}\""),
+                &format!("balance.scheme=\"{scheme}\""),
+                &format!("balance.weight=\"{weight}\""),
+                "balance.every=0.002",
+                "balance.at=0.005",
+                "balance.threshold=0.3",
+            ]);
+            let label = format!("{p} {scheme} R={ranks} {weight}");
+            let live = sim::run(&bed_scene(&s), &quiet()).expect("live").summary;
+            let scene = dembal::replay::scene_of(&t, "bed.trace", &s).expect("replay scene");
+            let rep = dembal::replay::replay(&t, &scene.balance, &model)
+                .expect("replay")
+                .summary;
+            let err = (rep.counted_parallel_s / live.counted_parallel_s - 1.0).abs();
+            worst = worst.max(err);
+            assert!(
+                err < 0.01,
+                "{label}: replayed {} against live {} s",
+                rep.counted_parallel_s,
+                live.counted_parallel_s
+            );
+            assert_eq!(rep.lb_count, live.lb_count, "{label}: rebalances");
+            // Migration is replayed from the cells particles moved between since the
+            // recorded run's last build, where a live run counts from its own last build
+            // (a rebalance moves that): a few particles apart on this 700-particle bed,
+            // well within 1 % on packing-quick's 3 000 (closing note of the issue).
+            let (m_live, m_rep) = (
+                live.migrated_particles as f64,
+                rep.migrated_particles as f64,
+            );
+            worst_migration = worst_migration.max((m_rep - m_live).abs() / m_live.max(1.0));
+            assert!(
+                (m_rep - m_live).abs() <= 0.04 * m_live.max(50.0),
+                "{label}: migrated {m_rep} replayed against {m_live} live"
+            );
+            balanced += usize::from(live.lb_count > 0);
+        }
+    }
+    // The comparison covers rebalancing runs, not only static ones.
+    assert!(balanced >= 12, "only {balanced} configurations rebalanced");
+    println!(
+        "worst of 20 replays: counted time {:.3} %, migrated particles {:.2} %",
+        100.0 * worst,
+        100.0 * worst_migration
+    );
+}
+
+#[test]
+fn a_replay_refuses_another_trajectory_or_an_unaligned_scheme() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("bed.trace");
+    sim::run(
+        &bed_scene(&sets(&["balance.ranks=1", "end_time=0.004"])),
+        &SimOptions {
+            trace: Some(trace.clone()),
+            trace_every: Some(0.001),
+            ..quiet()
+        },
+    )
+    .expect("recording run");
+    let t = dembal::trace::file::read(&trace).expect("trace");
+    let e = dembal::replay::scene_of(&t, "bed.trace", &sets(&["dt=2e-5"])).unwrap_err();
+    assert!(e.contains("only balance keys"), "{e}");
+    let e =
+        dembal::replay::scene_of(&t, "bed.trace", &sets(&["balance.cell_size=0.01"])).unwrap_err();
+    assert!(e.contains("balance.cell_size"), "{e}");
+    let s = sets(&["balance.scheme=\"frequent\"", "balance.every=0.0015"]);
+    let scene = dembal::replay::scene_of(&t, "bed.trace", &s).expect("scene");
+    let e = dembal::replay::replay(&t, &scene.balance, &CostModel::default_model())
+        .err()
+        .expect("an unaligned scheme");
+    assert!(e.contains("multiples of the trace's interval"), "{e}");
+    // A file that is not a trace says so.
+    std::fs::write(dir.path().join("x.trace"), b"not a trace").unwrap();
+    let e = dembal::trace::file::read(&dir.path().join("x.trace")).unwrap_err();
+    assert!(e.contains("not a dembal trace"), "{e}");
+}
