@@ -359,41 +359,64 @@ pub trait Partitioner: Send + Sync {
     ) -> Result<PartitionInfo, PartitionError>;
 }
 
-/// The shared tail of every partitioner: relabel to match the previous assignment, stamp time.
-pub(crate) fn finish(
-    algorithm: &'static str,
-    start: Instant,
-    problem: &Problem,
-    out: &mut [u32],
-    detail: Detail,
-) -> Result<PartitionInfo, PartitionError> {
-    let renumbered = match problem.previous {
-        Some(prev) if problem.parts > 1 => {
-            quality::renumber_to_match(prev, out, problem.parts, problem.weights)?;
-            true
-        }
-        _ => false,
-    };
-    Ok(PartitionInfo {
-        algorithm,
-        elapsed: start.elapsed(),
-        detail,
-        renumbered,
-    })
+/// The bounding box `[lo, hi]` of a problem's centres, as [`Problem::validate`] returns it.
+pub(crate) type Bbox = [[f64; 3]; 2];
+
+/// One algorithm of this crate inside the frame every partition call shares (the
+/// [`Partitioner`] impl below): start the clock, [`Problem::validate`], the algorithm's own
+/// [`Algorithm::check`], the `k = 1` short cut (every cell in part 0, no algorithm run), then
+/// [`Algorithm::cut`] and the relabelling to match [`Problem::previous`]. One frame, so every
+/// partitioner refuses bad input in the same order and times the same span.
+pub(crate) trait Algorithm: Send + Sync {
+    /// The registry name, what [`Partitioner::name`] answers.
+    fn registry_name(&self) -> &'static str;
+
+    /// Checks of the algorithm's own input beyond [`Problem::validate`]; they run before the
+    /// `k = 1` short cut, so bad input is refused whatever the part count.
+    fn check(&self, _problem: &Problem) -> Result<(), PartitionError> {
+        Ok(())
+    }
+
+    /// Fills `out` with a part in `0..k` per cell for a checked problem with `k >= 2`;
+    /// `bbox` is the bounding box of its centres from the validation pass.
+    fn cut(&self, problem: &Problem, bbox: Bbox, out: &mut [u32]) -> Outcome;
 }
 
-/// The `k = 1` short cut shared by all partitioners.
-pub(crate) fn single_part(
-    algorithm: &'static str,
-    start: Instant,
-    out: &mut [u32],
-) -> PartitionInfo {
-    out.fill(0);
-    PartitionInfo {
-        algorithm,
-        elapsed: start.elapsed(),
-        detail: Detail::SinglePart,
-        renumbered: false,
+/// What [`Algorithm::cut`] gives the frame: the algorithm's detail, or why it failed.
+pub(crate) type Outcome = Result<Detail, PartitionError>;
+
+impl<A: Algorithm> Partitioner for A {
+    fn name(&self) -> &'static str {
+        self.registry_name()
+    }
+
+    fn partition(
+        &self,
+        problem: &Problem,
+        out: &mut [u32],
+    ) -> Result<PartitionInfo, PartitionError> {
+        let start = Instant::now();
+        let bbox = problem.validate(out)?;
+        self.check(problem)?;
+        let detail = if problem.parts == 1 {
+            out.fill(0);
+            Detail::SinglePart
+        } else {
+            self.cut(problem, bbox, out)?
+        };
+        let renumbered = match problem.previous {
+            Some(prev) if problem.parts > 1 => {
+                quality::renumber_to_match(prev, out, problem.parts, problem.weights)?;
+                true
+            }
+            _ => false,
+        };
+        Ok(PartitionInfo {
+            algorithm: self.registry_name(),
+            elapsed: start.elapsed(),
+            detail,
+            renumbered,
+        })
     }
 }
 

@@ -21,14 +21,13 @@
 //! alone). If every weight is 0, unit weights are used (balance cell counts).
 
 use std::sync::Mutex;
-use std::time::Instant;
 
 use ::metis as m;
 use m::Idx;
 
-use crate::{finish, single_part, Detail, PartitionError, PartitionInfo, Partitioner, Problem};
+use crate::{Algorithm, Bbox, Detail, Graph, Outcome, PartitionError, Problem};
 
-/// Serialises calls into the C library (see [`Metis::partition`]'s comment on GKlib's RNG).
+/// Serialises calls into the C library (see the comment on GKlib's RNG in `Metis`'s cut).
 static METIS_LOCK: Mutex<()> = Mutex::new(());
 
 /// Which METIS algorithm.
@@ -64,32 +63,25 @@ impl Default for Metis {
     }
 }
 
-impl Partitioner for Metis {
-    fn name(&self) -> &'static str {
+impl Algorithm for Metis {
+    fn registry_name(&self) -> &'static str {
         match self.method {
             MetisMethod::Kway => "metis-kway",
             MetisMethod::Recursive => "metis-recursive",
         }
     }
 
-    fn partition(
-        &self,
-        problem: &Problem,
-        out: &mut [u32],
-    ) -> Result<PartitionInfo, PartitionError> {
-        let start = Instant::now();
-        let name = self.name();
-        problem.validate(out)?;
-        let graph = problem
-            .graph
-            .ok_or(PartitionError::GraphRequired { algorithm: name })?;
+    /// The graph: present, of the CSR shape, undirected.
+    fn check(&self, problem: &Problem) -> Result<(), PartitionError> {
+        let graph = self.graph(problem)?;
+        graph.validate(problem.cells())?;
+        check_undirected(&graph, problem.cells())
+    }
+
+    fn cut(&self, problem: &Problem, _bbox: Bbox, out: &mut [u32]) -> Outcome {
+        let graph = self.graph(problem)?;
         let n = problem.cells();
-        graph.validate(n)?;
-        check_undirected(&graph, n)?;
         let k = problem.parts;
-        if k == 1 {
-            return Ok(single_part(name, start, out));
-        }
         let fits = |what: &'static str, value: usize| -> Result<Idx, PartitionError> {
             Idx::try_from(value).map_err(|_| PartitionError::TooLargeForMetis { what, value })
         };
@@ -135,7 +127,7 @@ impl Partitioner for Metis {
             });
         }
         let (empty_parts, repaired_cells) = repair_empty_parts(out, problem.weights, k);
-        let detail = Detail::Metis {
+        Ok(Detail::Metis {
             method: match self.method {
                 MetisMethod::Kway => "kway",
                 MetisMethod::Recursive => "recursive",
@@ -144,8 +136,16 @@ impl Partitioner for Metis {
             weight_scale,
             empty_parts,
             repaired_cells,
-        };
-        finish(name, start, problem, out, detail)
+        })
+    }
+}
+
+impl Metis {
+    /// The problem's graph, which METIS cannot do without.
+    fn graph<'a>(&self, problem: &Problem<'a>) -> Result<Graph<'a>, PartitionError> {
+        problem.graph.ok_or(PartitionError::GraphRequired {
+            algorithm: self.registry_name(),
+        })
     }
 }
 

@@ -12,11 +12,7 @@
 //! which are distinct, hence a deterministic total order): expected O(m) per set of `m` cells,
 //! O(n log k) in all.
 
-use std::time::Instant;
-
-use crate::{
-    finish, single_part, with_scratch, Detail, PartitionError, PartitionInfo, Partitioner, Problem,
-};
+use crate::{with_scratch, Algorithm, Bbox, Detail, Outcome, Problem};
 
 /// Recursive coordinate bisection partitioner (registry name `rcb`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -34,22 +30,13 @@ fn key(it: &Item, axis: usize) -> u64 {
     ((it.q[axis] as u64) << 32) | it.cell as u64
 }
 
-impl Partitioner for Rcb {
-    fn name(&self) -> &'static str {
+impl Algorithm for Rcb {
+    fn registry_name(&self) -> &'static str {
         "rcb"
     }
 
-    fn partition(
-        &self,
-        problem: &Problem,
-        out: &mut [u32],
-    ) -> Result<PartitionInfo, PartitionError> {
-        let start = Instant::now();
-        let bbox = problem.validate(out)?;
+    fn cut(&self, problem: &Problem, bbox: Bbox, out: &mut [u32]) -> Outcome {
         let k = problem.parts;
-        if k == 1 {
-            return Ok(single_part(self.name(), start, out));
-        }
         // Validated weights are >= 0, so their sum is 0 only if every weight is.
         let zero_weight_fallback = problem.weights.iter().sum::<f64>() == 0.0;
         let mut levels = 0;
@@ -57,12 +44,11 @@ impl Partitioner for Rcb {
             quantise(items, problem, bbox, zero_weight_fallback);
             bisect(items, k, 0, 0, &mut levels, out);
         });
-        let detail = Detail::Rcb {
+        Ok(Detail::Rcb {
             levels,
             cuts: k - 1,
             zero_weight_fallback,
-        };
-        finish(self.name(), start, problem, out, detail)
+        })
     }
 }
 
@@ -70,7 +56,7 @@ thread_local! {
     static ITEMS: std::cell::Cell<Vec<Item>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
-fn quantise(items: &mut Vec<Item>, problem: &Problem, bbox: [[f64; 3]; 2], unit_weights: bool) {
+fn quantise(items: &mut Vec<Item>, problem: &Problem, bbox: Bbox, unit_weights: bool) {
     let [lo, hi] = bbox;
     // One scale for all axes, so integer extents compare like physical ones.
     let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);

@@ -13,11 +13,7 @@
 //!
 //! The module must not know anything about particles or ranks: it sees centres and weights.
 
-use std::time::Instant;
-
-use crate::{
-    finish, single_part, with_scratch, Detail, PartitionError, PartitionInfo, Partitioner, Problem,
-};
+use crate::{with_scratch, Algorithm, Bbox, Detail, Outcome, Problem};
 
 /// Bits per axis of the quantised centres: 3 x 21 = 63 bits fit one `u64` key.
 pub const BITS: u32 = 21;
@@ -45,25 +41,16 @@ thread_local! {
     static PREFIX: std::cell::Cell<Vec<f64>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
-impl Partitioner for Sfc {
-    fn name(&self) -> &'static str {
+impl Algorithm for Sfc {
+    fn registry_name(&self) -> &'static str {
         match self.curve {
             Curve::Morton => "sfc-morton",
             Curve::Hilbert => "sfc-hilbert",
         }
     }
 
-    fn partition(
-        &self,
-        problem: &Problem,
-        out: &mut [u32],
-    ) -> Result<PartitionInfo, PartitionError> {
-        let start = Instant::now();
-        let bbox = problem.validate(out)?;
+    fn cut(&self, problem: &Problem, bbox: Bbox, out: &mut [u32]) -> Outcome {
         let k = problem.parts;
-        if k == 1 {
-            return Ok(single_part(self.name(), start, out));
-        }
         let zero_weight_fallback = with_scratch(&KEYS, |keys| {
             let idx_bits = sorted_keys(keys, problem.centres, bbox, self.curve);
             let mask = (1u64 << idx_bits) - 1;
@@ -84,12 +71,11 @@ impl Partitioner for Sfc {
                 zero
             })
         });
-        let detail = Detail::Sfc {
+        Ok(Detail::Sfc {
             curve: self.curve,
             bits_per_axis: BITS,
             zero_weight_fallback,
-        };
-        finish(self.name(), start, problem, out, detail)
+        })
     }
 }
 
@@ -186,7 +172,7 @@ struct Quantiser {
 }
 
 impl Quantiser {
-    fn new(bbox: [[f64; 3]; 2]) -> Self {
+    fn new(bbox: Bbox) -> Self {
         let [lo, hi] = bbox;
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
         // A single point (or no cell) gives extent 0: every key is 0 and the index decides.
@@ -222,12 +208,7 @@ impl Quantiser {
 /// than any cell grid this crate sees); runs of cells whose truncated keys collide are re-sorted
 /// by their full 63-bit key, so the order is exactly that of the full key in every case. (An LSD
 /// radix sort of `(key, cell)` pairs was tried too: no faster here, the sort is memory bound.)
-fn sorted_keys(
-    keys: &mut Vec<u64>,
-    centres: &[[f64; 3]],
-    bbox: [[f64; 3]; 2],
-    curve: Curve,
-) -> u32 {
+fn sorted_keys(keys: &mut Vec<u64>, centres: &[[f64; 3]], bbox: Bbox, curve: Curve) -> u32 {
     let n = centres.len();
     let idx_bits = (usize::BITS - n.saturating_sub(1).leading_zeros()).max(1);
     let keep = 64 - idx_bits;
