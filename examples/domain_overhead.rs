@@ -8,19 +8,14 @@
 //!     end_time=0.02 balance.ranks=8
 //! ```
 
-use dembal::config::load_scene;
+mod common;
+
 use dembal::dem::{DemSystem, V3};
 use dembal::sim::{state_digest, Inserter, Simulation};
 use dembal::util::thread_cpu_time;
-use std::path::Path;
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let Some((path, sets)) = args.split_first() else {
-        eprintln!("usage: domain_overhead SCENE [KEY=VALUE ...]");
-        std::process::exit(2);
-    };
-    let sc = load_scene(Path::new(path), sets).unwrap_or_else(|e| panic!("{e}"));
+    let sc = common::scene_from_args("domain_overhead");
     let dt = sc.phys.dt;
     let total = (sc.end_time / dt).round() as u64;
 

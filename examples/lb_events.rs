@@ -7,17 +7,12 @@
 //!     end_time=0.005 balance.every=0.001
 //! ```
 
-use dembal::config::load_scene;
+mod common;
+
 use dembal::sim::{run, SimOptions};
-use std::path::Path;
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let Some((path, sets)) = args.split_first() else {
-        eprintln!("usage: lb_events SCENE [KEY=VALUE ...]");
-        std::process::exit(2);
-    };
-    let sc = load_scene(Path::new(path), sets).unwrap_or_else(|e| panic!("{e}"));
+    let sc = common::scene_from_args("lb_events");
     let out = run(
         &sc,
         &SimOptions {
