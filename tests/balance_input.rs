@@ -2,28 +2,20 @@
 
 use dembal::config::scene::parse_scene;
 
-const SCENE: &str = r#"
-name = "tiny"
-dt = 1e-5
-end_time = 1e-3
-[domain]
-min = [0.0, 0.0, 0.0]
-max = [0.02, 0.02, 0.02]
-[materials.m]
-density = 1000.0
-youngs_modulus = 1.0e6
-poisson = 0.3
-restitution = 0.5
-friction = 0.4
-[[particles]]
-position = [0.01, 0.01, 0.01]
-radius = 0.001
-material = "m"
-"#;
+use crate::scenes::{Material, SceneToml};
+
+/// One particle in a small box: every error here comes from a `--set` of `[balance]`.
+fn tiny() -> String {
+    SceneToml::new("tiny", 1e-5, 1e-3)
+        .domain([0.0; 3], [0.02; 3])
+        .material("m", Material::new(1000.0, 1.0e6, 0.5, 0.4))
+        .particle([0.01; 3], [0.0; 3], 0.001, "m")
+        .toml()
+}
 
 fn err(sets: &[&str]) -> dembal::config::ConfigError {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    match parse_scene("tiny.toml", SCENE, &sets) {
+    match parse_scene("tiny.toml", &tiny(), &sets) {
         Ok(_) => panic!("{sets:?} was accepted"),
         Err(e) => e,
     }
@@ -88,7 +80,7 @@ fn other_bad_values() {
 
 #[test]
 fn defaults_and_good_values_resolve() {
-    let sc = parse_scene("tiny.toml", SCENE, &[]).expect("defaults");
+    let sc = parse_scene("tiny.toml", &tiny(), &[]).expect("defaults");
     assert_eq!(sc.balance.ranks, 1);
     assert_eq!(sc.balance.scheme, dembal::balance::Scheme::None);
     let sets: Vec<String> = [
@@ -100,7 +92,7 @@ fn defaults_and_good_values_resolve() {
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let sc = parse_scene("tiny.toml", SCENE, &sets).expect("bare strings via --set");
+    let sc = parse_scene("tiny.toml", &tiny(), &sets).expect("bare strings via --set");
     assert_eq!(sc.balance.ranks, 8);
     assert_eq!(
         sc.balance.scheme,

@@ -21,29 +21,18 @@ use dembal::config::scene::parse_scene;
 use dembal::config::Scene;
 use dembal::dem::stability::{hertz_max_overlap, rayleigh_time};
 use dembal::dem::system::TroubleKind;
-use dembal::dem::{DemSystem, ParticleState, V3};
+use dembal::dem::{DemSystem, NumericalError, ParticleState, V3};
 use dembal::sim::{self, SimOptions};
+
+use crate::scenes::{floor, insertion, Material, SceneToml, Table};
 
 const R: f64 = 0.001;
 
-fn material(name: &str, rho: f64, y: f64, e: f64, mu: f64) -> String {
-    format!(
-        "[materials.{name}]\ndensity = {rho:?}\nyoungs_modulus = {y:?}\npoisson = 0.3\n\
-         restitution = {e:?}\nfriction = {mu:?}\n"
-    )
-}
-
-fn particle(x: [f64; 3], v: [f64; 3], r: f64, mat: &str) -> String {
-    format!(
-        "[[particles]]\nposition = {x:?}\nvelocity = {v:?}\nradius = {r:?}\nmaterial = \"{mat}\"\n"
-    )
-}
-
-fn header(dt: f64, end: f64, g: f64, lo: [f64; 3], hi: [f64; 3]) -> String {
-    format!(
-        "name = \"hard\"\ndt = {dt:e}\nend_time = {end:e}\ngravity = [0.0, 0.0, {g:?}]\n\
-         [domain]\nmin = {lo:?}\nmax = {hi:?}\n"
-    )
+/// Every scene here: `name = "hard"`, gravity `g` along z, the domain `lo`..`hi`.
+fn header(dt: f64, end: f64, g: f64, lo: [f64; 3], hi: [f64; 3]) -> SceneToml {
+    SceneToml::new("hard", dt, end)
+        .key("gravity", [0.0, 0.0, g])
+        .domain(lo, hi)
 }
 
 fn parse(text: &str, sets: &[String]) -> Scene {
@@ -82,6 +71,18 @@ fn all_finite(sys: &DemSystem) -> bool {
             .chain(p.omega[i].iter())
             .all(|x| x.is_finite())
     })
+}
+
+/// Up to `steps` steps, each either an error (returned, the run stops there) or a finite state
+/// (else the test fails with `what` and the step).
+fn step_checked(sys: &mut DemSystem, steps: u64, what: &str) -> Option<NumericalError> {
+    for _ in 0..steps {
+        match sys.step() {
+            Ok(_) => assert!(all_finite(sys), "{what} at step {}", sys.step),
+            Err(e) => return Some(e),
+        }
+    }
+    None
 }
 
 fn y_eff(sys: &DemSystem, a: u16, b: u16) -> f64 {
@@ -124,9 +125,10 @@ fn pair_overlap(sys: &DemSystem) -> f64 {
 /// Two 1 mm spheres head-on at +-v (gravity off), material Y = 1e8.
 fn head_on(v: f64, e: f64) -> String {
     header(1e-6, 1e-3, 0.0, [-0.01; 3], [0.01; 3])
-        + &material("m", 2500.0, 1e8, e, 0.3)
-        + &particle([-1.05 * R, 0.0, 0.0], [v, 0.0, 0.0], R, "m")
-        + &particle([1.05 * R, 0.0, 0.0], [-v, 0.0, 0.0], R, "m")
+        .material("m", Material::new(2500.0, 1e8, e, 0.3))
+        .particle([-1.05 * R, 0.0, 0.0], [v, 0.0, 0.0], R, "m")
+        .particle([1.05 * R, 0.0, 0.0], [-v, 0.0, 0.0], R, "m")
+        .toml()
 }
 
 #[test]
@@ -193,19 +195,20 @@ fn far_over_the_rayleigh_limit_a_settling_column_is_caught_or_loses_energy() {
     // step either fails cleanly (NumericalError) or leaves a finite state; a run that
     // completes must not have created energy: KE + m g z may only fall (the elastic energy it
     // leaves out is >= 0), up to 1e-9 relative rounding.
-    let mut text = "allow_unsafe_dt = true\n".to_string()
-        + &header(
-            1e-6,
-            1.0,
-            -9.81,
-            [-0.005, -0.005, 0.0],
-            [0.005, 0.005, 0.03],
-        )
-        + &material("m", 2500.0, 1e8, 0.5, 0.3);
-    text += "[[walls]]\ntype = \"plane\"\npoint = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\nmaterial = \"m\"\n";
+    let mut scene = header(
+        1e-6,
+        1.0,
+        -9.81,
+        [-0.005, -0.005, 0.0],
+        [0.005, 0.005, 0.03],
+    )
+    .key("allow_unsafe_dt", true)
+    .material("m", Material::new(2500.0, 1e8, 0.5, 0.3))
+    .table(floor("m"));
     for k in 0..8 {
-        text += &particle([0.0, 0.0, R + k as f64 * 2.2 * R], [0.0; 3], R, "m");
+        scene = scene.particle([0.0, 0.0, R + k as f64 * 2.2 * R], [0.0; 3], R, "m");
     }
+    let text = scene.toml();
     let t_r = rayleigh_time(R, 2500.0, 1e8, 0.3);
     let sc = parse(&text, &[format!("dt={:e}", 3.0 * t_r)]);
     assert!(sc.phys.dt > 2.0 * sc.limits.rayleigh_s);
@@ -218,17 +221,7 @@ fn far_over_the_rayleigh_limit_a_settling_column_is_caught_or_loses_energy() {
                 .sum::<f64>()
     };
     let e0 = energy(&sys);
-    let mut outcome = None;
-    for _ in 0..4000 {
-        match sys.step() {
-            Ok(_) => assert!(all_finite(&sys), "silent NaN at step {}", sys.step),
-            Err(e) => {
-                outcome = Some(e);
-                break;
-            }
-        }
-    }
-    match outcome {
+    match step_checked(&mut sys, 4000, "silent NaN") {
         Some(e) => {
             println!("dt = 3 T_R column: detected: {e}");
             assert!(!e.particles.is_empty(), "{e}");
@@ -243,8 +236,8 @@ fn far_over_the_rayleigh_limit_a_settling_column_is_caught_or_loses_energy() {
 }
 
 /// Steel: stiff enough that a 100 m/s impact stays a Hertz contact (peak overlap ~4 % of d).
-fn steel(e: f64) -> String {
-    material("steel", 7800.0, 2e11, e, 0.3)
+fn steel(e: f64) -> Material {
+    Material::new(7800.0, 2e11, e, 0.3)
 }
 
 #[test]
@@ -254,9 +247,10 @@ fn impact_at_100_m_s_sphere_sphere_and_sphere_wall() {
     // Sphere-sphere: one at 100 m/s onto one at rest (relative 100 m/s, the scene's expected
     // speed, so the accepted dt resolves this very contact).
     let text = header(1e-8, 1e-3, 0.0, [-0.01; 3], [0.01; 3])
-        + &steel(e)
-        + &particle([-1.05 * R, 0.0, 0.0], [v, 0.0, 0.0], R, "steel")
-        + &particle([1.05 * R, 0.0, 0.0], [0.0; 3], R, "steel");
+        .material("steel", steel(e))
+        .particle([-1.05 * R, 0.0, 0.0], [v, 0.0, 0.0], R, "steel")
+        .particle([1.05 * R, 0.0, 0.0], [0.0; 3], R, "steel")
+        .toml();
     let sc = at_fraction(&text, 0.5);
     let mut sys = system(&sc);
     let c = collide(&mut sys, pair_overlap, 1_000_000);
@@ -270,9 +264,10 @@ fn impact_at_100_m_s_sphere_sphere_and_sphere_wall() {
 
     // Sphere-wall: 100 m/s onto a steel floor.
     let text = header(1e-8, 1e-3, 0.0, [-0.01; 3], [0.01; 3])
-        + &steel(e)
-        + &particle([0.0, 0.0, 1.05 * R], [0.0, 0.0, -v], R, "steel")
-        + "[[walls]]\ntype = \"plane\"\npoint = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\nmaterial = \"steel\"\n";
+        .material("steel", steel(e))
+        .particle([0.0, 0.0, 1.05 * R], [0.0, 0.0, -v], R, "steel")
+        .table(floor("steel"))
+        .toml();
     let sc = at_fraction(&text, 0.5);
     let mut sys = system(&sc);
     let c = collide(&mut sys, |s| R - s.particles().pos[0].z, 1_000_000);
@@ -280,17 +275,6 @@ fn impact_at_100_m_s_sphere_sphere_and_sphere_wall() {
     let e_meas = sys.particles().vel[0].z / v;
     report_impact("sphere-wall", &c, d_hertz, e_meas);
     check_impact(&c, d_hertz, e_meas, e, e * e);
-}
-
-fn report_impact(what: &str, c: &Collision, d_hertz: f64, e_meas: f64) {
-    println!(
-        "100 m/s {what}: KE after / before {:.5}, e {e_meas:.5}, peak overlap {:.4e} m = {:.4} of \
-         elastic Hertz, {:.3} % of d",
-        c.ke_after / c.ke_before,
-        c.peak_overlap,
-        c.peak_overlap / d_hertz,
-        100.0 * c.peak_overlap / (2.0 * R)
-    );
 }
 
 fn check_impact(c: &Collision, d_hertz: f64, e_meas: f64, e: f64, ke_ratio: f64) {
@@ -309,6 +293,17 @@ fn check_impact(c: &Collision, d_hertz: f64, e_meas: f64, e: f64, ke_ratio: f64)
     );
 }
 
+fn report_impact(what: &str, c: &Collision, d_hertz: f64, e_meas: f64) {
+    println!(
+        "100 m/s {what}: KE after / before {:.5}, e {e_meas:.5}, peak overlap {:.4e} m = {:.4} of \
+         elastic Hertz, {:.3} % of d",
+        c.ke_after / c.ke_before,
+        c.peak_overlap,
+        c.peak_overlap / d_hertz,
+        100.0 * c.peak_overlap / (2.0 * R)
+    );
+}
+
 #[test]
 fn tall_column_settles_with_small_overlaps() {
     // 50 soft spheres (Y = 1e7) stacked with gaps of 0.5 % of d in a narrow box under gravity.
@@ -323,16 +318,13 @@ fn tall_column_settles_with_small_overlaps() {
     let n = 50;
     let w = 1.1 * R;
     let top = 2.1 * R * n as f64 + R;
-    let mut text = header(1e-6, 1.0, -9.81, [-w, -w, 0.0], [w, w, top])
-        + &material("m", 2500.0, 1e7, 0.3, 0.3)
-        + &format!(
-            "[[walls]]\ntype = \"box\"\nmin = [{:?}, {:?}, 0.0]\nmax = [{w:?}, {w:?}, {top:?}]\n\
-             material = \"m\"\n",
-            -w, -w
-        );
+    let mut scene = header(1e-6, 1.0, -9.81, [-w, -w, 0.0], [w, w, top])
+        .material("m", Material::new(2500.0, 1e7, 0.3, 0.3))
+        .box_walls("m");
     for k in 0..n {
-        text += &particle([0.0, 0.0, R + k as f64 * 2.01 * R], [0.0; 3], R, "m");
+        scene = scene.particle([0.0, 0.0, R + k as f64 * 2.01 * R], [0.0; 3], R, "m");
     }
+    let text = scene.toml();
     let sc = at_fraction(&text, 0.5);
     let mut sys = system(&sc);
     let m = sc.particles[0].mass;
@@ -389,14 +381,14 @@ fn size_ratio_10_small_spheres_raining_on_a_big_one_make_no_missed_contacts() {
     // sphere sink in at ~0.4 m/s, i.e. by r within 1.3 ms.
     let big = 0.005;
     let r = 0.0005;
-    let mut text = header(1e-6, 1.0, -9.81, [-0.01, -0.01, 0.0], [0.01, 0.01, 0.03])
-        + &material("m", 2500.0, 1e8, 0.5, 0.3)
-        + "[[walls]]\ntype = \"box\"\nmin = [-0.01, -0.01, 0.0]\nmax = [0.01, 0.01, 0.03]\nmaterial = \"m\"\n"
-        + &particle([0.0, 0.0, big * 1.0001], [0.0; 3], big, "m");
-    text += &format!(
-        "[[insertion]]\nregion = {{ min = [-0.004, -0.004, 0.0115], max = [0.004, 0.004, 0.017] }}\n\
-         count = 100\nradius = {r:?}\nmaterial = \"m\"\n"
-    );
+    let text = header(1e-6, 1.0, -9.81, [-0.01, -0.01, 0.0], [0.01, 0.01, 0.03])
+        .material("m", Material::new(2500.0, 1e8, 0.5, 0.3))
+        .box_walls("m")
+        .particle([0.0, 0.0, big * 1.0001], [0.0; 3], big, "m")
+        .table(
+            insertion([-0.004, -0.004, 0.0115], [0.004, 0.004, 0.017], 100, "m").key("radius", r),
+        )
+        .toml();
     let sc = at_fraction(&text, 0.9);
     let mut ins = sim::Inserter::new(&sc);
     let small = ins
@@ -446,19 +438,16 @@ fn lattice_on_cell_boundaries(shift: V3) -> (String, f64) {
     let cell = 2.0 * R + skin;
     let n = 6;
     let l = n as f64 * cell;
-    let mut text = header(1e-6, 4e-3, 0.0, [0.0; 3], [l; 3])
-        + &format!("[neighbour]\nskin = {skin:?}\n")
-        + &material("m", 2500.0, 1e8, 0.8, 0.3);
+    let mut scene = header(1e-6, 4e-3, 0.0, [0.0; 3], [l; 3])
+        .table(Table::new("[neighbour]").key("skin", skin))
+        .material("m", Material::new(2500.0, 1e8, 0.8, 0.3));
     // Walls 2 R outside the domain (moved with the shift) keep every sphere inside the removal
     // box (bounds + one cutoff), while the spheres on the domain faces stay free.
     let (lo, hi) = (
         V3::repeat(-2.0 * R) + shift,
         V3::repeat(l + 2.0 * R) + shift,
     );
-    text += &format!(
-        "[[walls]]\ntype = \"box\"\nmin = [{:?}, {:?}, {:?}]\nmax = [{:?}, {:?}, {:?}]\nmaterial = \"m\"\n",
-        lo.x, lo.y, lo.z, hi.x, hi.y, hi.z
-    );
+    scene = scene.box_walls_between(lo.into(), hi.into(), "m");
     let mut k = 0u64;
     for i in 0..=n {
         for j in 0..=n {
@@ -466,11 +455,11 @@ fn lattice_on_cell_boundaries(shift: V3) -> (String, f64) {
                 k += 1;
                 let q = |a: u64| ((k * 2654435761 + a * 40503) % 1000) as f64 / 1000.0 - 0.5;
                 let x = V3::new(i as f64 * cell, j as f64 * cell, h as f64 * cell) + shift;
-                text += &particle([x.x, x.y, x.z], [q(1), q(2), q(3)], R, "m");
+                scene = scene.particle(x.into(), [q(1), q(2), q(3)], R, "m");
             }
         }
     }
-    (text, cell)
+    (scene.toml(), cell)
 }
 
 #[test]
@@ -554,9 +543,10 @@ fn particles_on_subdomain_boundaries_give_r1_digests_on_2_to_4_ranks() {
 #[test]
 fn coincident_particles_are_refused_in_a_scene_and_stay_finite_in_the_engine() {
     let text = header(1e-6, 1e-3, 0.0, [-0.01; 3], [0.01; 3])
-        + &material("m", 2500.0, 1e8, 0.5, 0.3)
-        + &particle([0.001, 0.002, 0.003], [0.0; 3], R, "m")
-        + &particle([0.001, 0.002, 0.003], [0.0; 3], R, "m");
+        .material("m", Material::new(2500.0, 1e8, 0.5, 0.3))
+        .particle([0.001, 0.002, 0.003], [0.0; 3], R, "m")
+        .particle([0.001, 0.002, 0.003], [0.0; 3], R, "m")
+        .toml();
     let err = parse_scene("hard.toml", &text, &[])
         .unwrap_err()
         .to_string();
@@ -584,16 +574,7 @@ fn coincident_particles_are_refused_in_a_scene_and_stay_finite_in_the_engine() {
         .force
         .iter()
         .all(|f| f.iter().all(|x| x.is_finite())));
-    let mut caught = None;
-    for _ in 0..1000 {
-        match sys.step() {
-            Ok(_) => assert!(all_finite(&sys), "NaN at step {}", sys.step),
-            Err(e) => {
-                caught = Some(e);
-                break;
-            }
-        }
-    }
+    let caught = step_checked(&mut sys, 1000, "NaN");
     // The fixed normal: all motion is along z, the pair pushed apart in opposite directions.
     let p = sys.particles();
     for i in 0..2 {
@@ -622,10 +603,11 @@ fn coincident_particles_are_refused_in_a_scene_and_stay_finite_in_the_engine() {
 
 fn stiff_soft(stiff_mat: &str) -> String {
     header(1e-6, 1e-3, 0.0, [-0.01; 3], [0.01; 3])
-        + &material("stiff", 7800.0, 1e11, 1.0, 0.0)
-        + &material("soft", 1000.0, 1e7, 1.0, 0.0)
-        + &particle([-1.05 * R, 0.0, 0.0], [0.5, 0.0, 0.0], R, stiff_mat)
-        + &particle([1.05 * R, 0.0, 0.0], [-0.5, 0.0, 0.0], R, "soft")
+        .material("stiff", Material::new(7800.0, 1e11, 1.0, 0.0))
+        .material("soft", Material::new(1000.0, 1e7, 1.0, 0.0))
+        .particle([-1.05 * R, 0.0, 0.0], [0.5, 0.0, 0.0], R, stiff_mat)
+        .particle([1.05 * R, 0.0, 0.0], [-0.5, 0.0, 0.0], R, "soft")
+        .toml()
 }
 
 #[test]
@@ -674,13 +656,14 @@ fn fast_rotating_floor_drags_a_resting_sphere_within_the_coulomb_bound() {
     let m = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * R * R * R;
     let d_static = (m * 9.81 / (4.0 / 3.0 * y * R.sqrt())).powf(2.0 / 3.0);
     // The domain leaves room for the sphere's spiral outwards (15 mm from the axis at 0.1 s).
+    let turning = floor("m").line(&format!(
+        "rotate = {{ point = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], omega = {omega:?} }}"
+    ));
     let text = header(1e-6, 1.0, -9.81, [-0.04, -0.04, 0.0], [0.04, 0.04, 0.01])
-        + &material("m", 2500.0, 1e8, 0.5, mu)
-        + &format!(
-            "[[walls]]\ntype = \"plane\"\npoint = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\n\
-             material = \"m\"\nrotate = {{ point = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], omega = {omega:?} }}\n"
-        )
-        + &particle([x0, 0.0, R - d_static], [0.0; 3], R, "m");
+        .material("m", Material::new(2500.0, 1e8, 0.5, mu))
+        .table(turning)
+        .particle([x0, 0.0, R - d_static], [0.0; 3], R, "m")
+        .toml();
     let sc = at_fraction(&text, 0.9);
     let mut sys = system(&sc);
     let dt = sc.phys.dt;
@@ -736,9 +719,9 @@ fn fast_rotating_floor_drags_a_resting_sphere_within_the_coulomb_bound() {
 /// A gas of 125 spheres in a box, e = 1 and mu = 0, no gravity.
 fn elastic_gas(extra: &[String]) -> (Scene, DemSystem) {
     let l = 0.02;
-    let mut text = header(1e-6, 1.0, 0.0, [0.0; 3], [l; 3])
-        + &material("m", 2500.0, 1e8, 1.0, 0.0)
-        + &format!("[[walls]]\ntype = \"box\"\nmin = [0.0, 0.0, 0.0]\nmax = [{l:?}, {l:?}, {l:?}]\nmaterial = \"m\"\n");
+    let mut scene = header(1e-6, 1.0, 0.0, [0.0; 3], [l; 3])
+        .material("m", Material::new(2500.0, 1e8, 1.0, 0.0))
+        .box_walls("m");
     let mut k = 0u64;
     for i in 0..5 {
         for j in 0..5 {
@@ -750,10 +733,11 @@ fn elastic_gas(extra: &[String]) -> (Scene, DemSystem) {
                     0.002 + 0.004 * j as f64,
                     0.002 + 0.004 * h as f64,
                 ];
-                text += &particle(x, [q(1), q(2), q(3)], R, "m");
+                scene = scene.particle(x, [q(1), q(2), q(3)], R, "m");
             }
         }
     }
+    let text = scene.toml();
     let mut sets = vec![format!("dt={:e}", 0.5 * safe_dt(&text))];
     sets.extend_from_slice(extra);
     let sc = parse(&text, &sets);
@@ -836,9 +820,10 @@ fn tangential_none_makes_frictionless_contacts() {
     let m = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * R * R * R;
     let d = (m * 9.81 / (4.0 / 3.0 * y * R.sqrt())).powf(2.0 / 3.0);
     let text = header(2e-6, 1.0, -9.81, [-0.05, -0.05, 0.0], [0.05, 0.05, 0.01])
-        + &material("m", 2500.0, 1e8, 0.5, 0.3)
-        + "[[walls]]\ntype = \"plane\"\npoint = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\nmaterial = \"m\"\n"
-        + &particle([0.0, 0.0, R - d], [0.1, 0.0, 0.0], R, "m");
+        .material("m", Material::new(2500.0, 1e8, 0.5, 0.3))
+        .table(floor("m"))
+        .particle([0.0, 0.0, R - d], [0.1, 0.0, 0.0], R, "m")
+        .toml();
     let run = |sets: &[String]| {
         let mut sys = system(&parse(&text, sets));
         for _ in 0..10_000 {
@@ -874,11 +859,11 @@ fn tangential_none_makes_frictionless_contacts() {
 #[test]
 fn a_particle_falling_through_a_too_soft_wall_is_caught() {
     let text = header(1e-6, 0.02, -9.81, [-0.01, -0.01, -0.01], [0.01, 0.01, 0.02])
-        + &material("soft", 2500.0, 1e3, 0.5, 0.3)
-        + &particle([0.0, 0.0, 0.0015], [0.0, 0.0, -2.0], R, "soft")
-        + &particle([0.005, 0.005, 0.01], [0.0; 3], R, "soft")
-        + "[[walls]]\ntype = \"plane\"\nname = \"floor\"\npoint = [0.0, 0.0, 0.0]\n\
-           normal = [0.0, 0.0, 1.0]\nmaterial = \"soft\"\n";
+        .material("soft", Material::new(2500.0, 1e3, 0.5, 0.3))
+        .particle([0.0, 0.0, 0.0015], [0.0, 0.0, -2.0], R, "soft")
+        .particle([0.005, 0.005, 0.01], [0.0; 3], R, "soft")
+        .table(floor("soft").key("name", "floor"))
+        .toml();
     let sc = parse(&text, &[]);
     let d_hertz = hertz_max_overlap(sc.particles[0].mass, R, y_eff_wall(&sc), 2.0);
     assert!(

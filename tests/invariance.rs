@@ -10,59 +10,45 @@ use dembal::dem::neighbour::CellGrid;
 use dembal::domain::{Decomposition, Domain, InProcess};
 use dembal::sim::Simulation;
 
-/// A bed in the making: two streams of particles thrown at each other and at the floor of a
-/// small box, with rolling resistance. Soft material so a large dt is stable; gravity of
-/// 100 m/s^2 and low restitution so the bed forms within the test's 2000 steps (coordination
-/// number about 2.3 at step 1200 and 3 at step 2000), while particles cross subdomain
-/// boundaries all along.
-/// The contact-rich bed both the invariance and the MPI tests run (two insertion batches
-/// thrown towards each other, settling under raised gravity).
-pub(crate) fn bed(extra: &str) -> String {
-    format!(
-        r#"
-name = "bed"
-dt = 1e-5
-end_time = 0.02
-seed = 11
-gravity = [0.0, 0.0, -100.0]
-[domain]
-min = [0.0, 0.0, 0.0]
-max = [0.02, 0.02, 0.03]
-[materials.m]
-density = 1000.0
-youngs_modulus = 1.0e6
-poisson = 0.3
-restitution = 0.2
-friction = 0.4
-rolling_friction = 0.1
-[[walls]]
-type = "box"
-min = [0.0, 0.0, 0.0]
-max = [0.02, 0.02, 0.03]
-material = "m"
-[[insertion]]
-region = {{ min = [0.0005, 0.0005, 0.0005], max = [0.0195, 0.01, 0.02] }}
-count = 350
-diameter = 0.0018
-material = "m"
-velocity = [0.3, 0.4, -0.5]
-[[insertion]]
-region = {{ min = [0.0005, 0.0105, 0.0005], max = [0.0195, 0.0195, 0.02] }}
-count = 350
-diameter = 0.0018
-material = "m"
-velocity = [-0.3, -0.4, -0.5]
-first = 0.001
-{extra}
-"#
-    )
+use crate::scenes::{balance_sets, insertion, Material, SceneToml};
+
+/// A bed in the making, the contact-rich scene both the invariance and the MPI tests run: two
+/// streams of particles thrown at each other and at the floor of a small box, with rolling
+/// resistance. Soft material so a large dt is stable; gravity of 100 m/s^2 and low restitution
+/// so the bed forms within the test's 2000 steps (coordination number about 2.3 at step 1200
+/// and 3 at step 2000), while particles cross subdomain boundaries all along.
+pub(crate) fn bed() -> SceneToml {
+    let stream = |min: [f64; 3], max: [f64; 3], velocity: [f64; 3]| {
+        insertion(min, max, 350, "m")
+            .key("diameter", 0.0018)
+            .key("velocity", velocity)
+    };
+    SceneToml::new("bed", 1e-5, 0.02)
+        .key("seed", 11)
+        .key("gravity", [0.0, 0.0, -100.0])
+        .domain([0.0; 3], [0.02, 0.02, 0.03])
+        .material("m", Material::new(1000.0, 1.0e6, 0.2, 0.4).rolling(0.1))
+        .box_walls("m")
+        .table(stream(
+            [0.0005, 0.0005, 0.0005],
+            [0.0195, 0.01, 0.02],
+            [0.3, 0.4, -0.5],
+        ))
+        .table(
+            stream(
+                [0.0005, 0.0105, 0.0005],
+                [0.0195, 0.0195, 0.02],
+                [-0.3, -0.4, -0.5],
+            )
+            .key("first", 0.001),
+        )
 }
 
 const STEPS: u64 = 2000;
 
 /// The digest after every step (plus the balancing steps and migrations seen).
 fn digests(sets: &[String]) -> (Vec<String>, usize, u64) {
-    let sc = parse_scene("<bed>", &bed(""), sets).unwrap_or_else(|e| panic!("{e}"));
+    let sc = parse_scene("<bed>", &bed().toml(), sets).unwrap_or_else(|e| panic!("{e}"));
     let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
     let mut out = Vec::with_capacity(STEPS as usize);
     let mut migrated = 0;
@@ -94,17 +80,9 @@ fn assert_same(sets: &[String]) -> (usize, u64) {
 }
 
 fn sets(ranks: usize, partitioner: &str, weight: &str, scheme: &str) -> Vec<String> {
-    let mut v = vec![
-        format!("balance.ranks={ranks}"),
-        format!("balance.partitioner=\"{partitioner}\""),
-        format!("balance.weight=\"{weight}\""),
-        format!("balance.scheme=\"{scheme}\""),
-        // Short intervals: a rebalance (or a check) every 25 steps.
-        "balance.every=2.5e-4".into(),
-        "balance.at=3e-3".into(),
-        // Low enough that the dynamic check fires on this strongly changing bed.
-        "balance.threshold=0.3".into(),
-    ];
+    // Short intervals: a rebalance (or a check) every 25 steps, `once` at step 300; a dynamic
+    // threshold low enough that the check fires on this strongly changing bed.
+    let mut v = balance_sets(ranks, partitioner, weight, scheme, 2.5e-4, 3e-3, 0.3);
     if weight == "quadratic" {
         v.push("balance.alpha=3".into());
     }
@@ -171,33 +149,14 @@ fn one_rank_with_frequent_balancing_matches() {
 /// The tangential history must continue exactly as on one rank.
 #[test]
 fn contact_history_survives_migration_mid_contact() {
-    let text = r#"
-name = "pair"
-dt = 1e-5
-end_time = 1e-3
-gravity = [0.0, 0.0, 0.0]
-[domain]
-min = [-0.01, -0.01, -0.01]
-max = [0.01, 0.01, 0.01]
-[materials.m]
-density = 1000.0
-youngs_modulus = 1.0e6
-poisson = 0.3
-restitution = 0.7
-friction = 0.5
-rolling_friction = 0.05
-[[particles]]
-position = [-0.00102, 0.0001, 0.0]
-velocity = [0.1, 0.3, 0.0]
-radius = 0.001
-material = "m"
-[[particles]]
-position = [0.00102, -0.0001, 0.0]
-velocity = [-0.05, 0.0, 0.0]
-radius = 0.001
-material = "m"
-"#;
-    let sc = parse_scene("<pair>", text, &[]).expect("scene");
+    let text = SceneToml::new("pair", 1e-5, 1e-3)
+        .key("gravity", [0.0; 3])
+        .domain([-0.01; 3], [0.01; 3])
+        .material("m", Material::new(1000.0, 1.0e6, 0.7, 0.5).rolling(0.05))
+        .particle([-0.00102, 0.0001, 0.0], [0.1, 0.3, 0.0], 0.001, "m")
+        .particle([0.00102, -0.0001, 0.0], [-0.05, 0.0, 0.0], 0.001, "m")
+        .toml();
+    let sc = parse_scene("<pair>", &text, &[]).expect("scene");
     let grid = CellGrid::new(sc.phys.bounds.0, sc.phys.bounds.1, sc.balance.cell_size);
     assert!(grid.dims[0].is_multiple_of(2), "a cell boundary at x = 0");
     let half = |left: u32, right: u32| -> Vec<u32> {
@@ -324,7 +283,7 @@ fn dynamic_scheme_rebalances_only_when_the_criterion_holds() {
     let run = |threshold: &str| {
         let mut s = sets(4, "sfc-morton", "linear", "dynamic");
         s.push(format!("balance.threshold={threshold}"));
-        let sc = parse_scene("<bed>", &bed(""), &s).expect("scene");
+        let sc = parse_scene("<bed>", &bed().toml(), &s).expect("scene");
         let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
         for _ in 0..300 {
             sim.step().expect("step");

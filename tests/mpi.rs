@@ -21,6 +21,7 @@ fn mpi_transport_skipped_without_the_feature() {
 
 #[cfg(feature = "mpi")]
 mod with_mpi {
+    use crate::scenes::Table;
     use dembal::config::scene::parse_scene;
     use std::path::Path;
     use std::process::{Command, Output, Stdio};
@@ -29,8 +30,10 @@ mod with_mpi {
     /// The invariance tests' bed (700 particles thrown at each other and at the floor), for
     /// 1000 steps: particles cross subdomain boundaries all along.
     fn bed(out_dir: &Path) -> String {
-        crate::invariance::bed(&format!("[output]\ndir = \"{}\"", out_dir.display()))
-            .replace("end_time = 0.02", "end_time = 0.01")
+        crate::invariance::bed()
+            .key("end_time", 0.01)
+            .table(Table::new("[output]").key("dir", out_dir.display().to_string()))
+            .toml()
     }
 
     /// Frequent balancing, a rebalance every 25 steps from step 300 on.

@@ -4,41 +4,28 @@
 use dembal::config::scene::parse_scene;
 use dembal::sim::{self, SimOptions};
 
+use crate::scenes::{insertion, run_quiet, Material, SceneToml, Table};
+
 fn scene(dir: &str, extra: &[String]) -> dembal::config::Scene {
-    let text = format!(
-        r#"
-name = "batches"
-dt = 2e-6
-end_time = 0.02
-[domain]
-min = [-0.01, -0.01, 0.0]
-max = [0.01, 0.01, 0.1]
-[materials.m]
-density = 2500.0
-youngs_modulus = 5e7
-poisson = 0.3
-restitution = 0.5
-friction = 0.3
-[[walls]]
-type = "box"
-min = [-0.01, -0.01, 0.0]
-max = [0.01, 0.01, 0.1]
-material = "m"
-[[insertion]]
-region = {{ min = [-0.009, -0.009, 0.07], max = [0.009, 0.009, 0.095] }}
-velocity = [0.0, 0.0, -3.0]
-count = 300
-per_batch = 100
-first = 0.001
-every = 0.003
-diameter = 0.0015
-material = "m"
-[output]
-every = 0.001
-vtu_every = 0.005
-dir = "{dir}"
-"#
-    );
+    let text = SceneToml::new("batches", 2e-6, 0.02)
+        .domain([-0.01, -0.01, 0.0], [0.01, 0.01, 0.1])
+        .material("m", Material::new(2500.0, 5e7, 0.5, 0.3))
+        .box_walls("m")
+        .table(
+            insertion([-0.009, -0.009, 0.07], [0.009, 0.009, 0.095], 300, "m")
+                .key("velocity", [0.0, 0.0, -3.0])
+                .key("per_batch", 100)
+                .key("first", 0.001)
+                .key("every", 0.003)
+                .key("diameter", 0.0015),
+        )
+        .table(
+            Table::new("[output]")
+                .key("every", 0.001)
+                .key("vtu_every", 0.005)
+                .key("dir", dir),
+        )
+        .toml();
     parse_scene("batches.toml", &text, extra).expect("valid")
 }
 
@@ -46,14 +33,7 @@ dir = "{dir}"
 fn insertion_batches_fire_at_their_times() {
     let dir = tempfile::tempdir().unwrap();
     let sc = scene(dir.path().to_str().unwrap(), &[]);
-    let out = sim::run(
-        &sc,
-        &SimOptions {
-            quiet: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let out = run_quiet(&sc).unwrap();
     // Batch times 1, 4, 7, ... ms. The first batch finds the region empty and places all 100;
     // later ones place what fits between the falling particles and defer the rest, so the
     // count changes only right after batch times and reaches 300.
@@ -79,24 +59,10 @@ fn insertion_batches_fire_at_their_times() {
         }
     }
     // The same seed places the same particles; another seed does not.
-    let again = sim::run(
-        &sc,
-        &SimOptions {
-            quiet: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let again = run_quiet(&sc).unwrap();
     assert_eq!(again.summary.state_digest, out.summary.state_digest);
     let other = scene(dir.path().to_str().unwrap(), &["seed=2".to_string()]);
-    let other = sim::run(
-        &other,
-        &SimOptions {
-            quiet: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let other = run_quiet(&other).unwrap();
     assert_ne!(other.summary.state_digest, out.summary.state_digest);
 }
 

@@ -4,8 +4,10 @@
 
 use dembal::config::scene::parse_scene;
 use dembal::dem::{DemSystem, ParticleState};
-use dembal::sim::{self, SimOptions};
+use dembal::sim;
 use std::path::Path;
+
+use crate::scenes::{insertion, run_quiet, Material, SceneToml, Table};
 
 #[test]
 fn verification_suite_passes() {
@@ -23,38 +25,21 @@ fn verification_suite_passes() {
 
 /// A small, contact-rich scene: 600 spheres dropped into a box, with rolling resistance.
 fn drop_scene(extra: &[&str]) -> dembal::config::Scene {
-    let text = r#"
-name = "drop"
-case = "packing"
-dt = 2e-6
-end_time = 0.04
-seed = 9
-[domain]
-min = [-0.01, -0.01, 0.0]
-max = [0.01, 0.01, 0.04]
-[neighbour]
-skin = 0.0003
-[materials.glass]
-density = 2500.0
-youngs_modulus = 5e7
-poisson = 0.3
-restitution = 0.6
-friction = 0.4
-rolling_friction = 0.05
-[[walls]]
-type = "box"
-min = [-0.01, -0.01, 0.0]
-max = [0.01, 0.01, 0.04]
-material = "glass"
-[[insertion]]
-region = { min = [-0.009, -0.009, 0.001], max = [0.009, 0.009, 0.012] }
-count = 600
-radius_range = [0.0006, 0.0009]
-velocity = [0.05, -0.02, -0.3]
-material = "glass"
-"#;
+    let text = SceneToml::new("drop", 2e-6, 0.04)
+        .key("case", "packing")
+        .key("seed", 9)
+        .domain([-0.01, -0.01, 0.0], [0.01, 0.01, 0.04])
+        .table(Table::new("[neighbour]").key("skin", 0.0003))
+        .material("glass", Material::new(2500.0, 5e7, 0.6, 0.4).rolling(0.05))
+        .box_walls("glass")
+        .table(
+            insertion([-0.009, -0.009, 0.001], [0.009, 0.009, 0.012], 600, "glass")
+                .key("radius_range", [0.0006, 0.0009])
+                .key("velocity", [0.05, -0.02, -0.3]),
+        )
+        .toml();
     let sets: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
-    parse_scene("drop.toml", text, &sets).expect("valid scene")
+    parse_scene("drop.toml", &text, &sets).expect("valid scene")
 }
 
 fn digest_after(
@@ -133,40 +118,16 @@ fn rebuild_timing_does_not_change_physics() {
 
 #[test]
 fn runaway_is_reported_with_step_and_particle() {
-    let text = r#"
-name = "runaway"
-dt = 1e-6
-end_time = 1e-3
-gravity = [0.0, 0.0, 0.0]
-[domain]
-min = [-0.01, -0.01, -0.01]
-max = [0.01, 0.01, 0.01]
-[materials.m]
-density = 2500.0
-youngs_modulus = 1e8
-poisson = 0.3
-restitution = 0.9
-friction = 0.3
-[safety]
-max_speed = 1.0
-[[particles]]
-position = [0.0, 0.0, 0.0]
-radius = 0.001
-material = "m"
-[[particles]]
-position = [0.005, 0.0, 0.0]
-velocity = [2.0, 0.0, 0.0]
-radius = 0.001
-material = "m"
-"#;
-    let sc = parse_scene("runaway.toml", text, &[]).unwrap();
-    let err = match sim::run(
-        &sc,
-        &SimOptions {
-            quiet: true,
-            ..Default::default()
-        },
-    ) {
+    let text = SceneToml::new("runaway", 1e-6, 1e-3)
+        .key("gravity", [0.0; 3])
+        .domain([-0.01; 3], [0.01; 3])
+        .material("m", Material::new(2500.0, 1e8, 0.9, 0.3))
+        .table(Table::new("[safety]").key("max_speed", 1.0))
+        .particle([0.0; 3], [0.0; 3], 0.001, "m")
+        .particle([0.005, 0.0, 0.0], [2.0, 0.0, 0.0], 0.001, "m")
+        .toml();
+    let sc = parse_scene("runaway.toml", &text, &[]).unwrap();
+    let err = match run_quiet(&sc) {
         Err(e) => e.to_string(),
         Ok(_) => panic!("the runaway check must trip"),
     };
@@ -179,44 +140,20 @@ material = "m"
 fn time_step_far_over_the_limit_is_detected_when_forced() {
     // Stiff spheres pressed together by a fast impact with dt = 2 T_R: the override lets the
     // scene through; the run must then stop cleanly with the step and particles, not write NaN.
-    let text = r#"
-name = "blowup"
-dt = 2e-5
-end_time = 2e-3
-allow_unsafe_dt = true
-gravity = [0.0, 0.0, 0.0]
-[domain]
-min = [-0.01, -0.01, -0.01]
-max = [0.01, 0.01, 0.01]
-[materials.m]
-density = 2500.0
-youngs_modulus = 1e9
-poisson = 0.3
-restitution = 1.0
-friction = 0.3
-[[particles]]
-position = [-0.0011, 0.0, 0.0]
-velocity = [1.0, 0.0, 0.0]
-radius = 0.001
-material = "m"
-[[particles]]
-position = [0.0011, 0.0, 0.0]
-velocity = [-1.0, 0.0, 0.0]
-radius = 0.001
-material = "m"
-"#;
-    let sc = parse_scene("blowup.toml", text, &[]).unwrap();
+    let text = SceneToml::new("blowup", 2e-5, 2e-3)
+        .key("allow_unsafe_dt", true)
+        .key("gravity", [0.0; 3])
+        .domain([-0.01; 3], [0.01; 3])
+        .material("m", Material::new(2500.0, 1e9, 1.0, 0.3))
+        .particle([-0.0011, 0.0, 0.0], [1.0, 0.0, 0.0], 0.001, "m")
+        .particle([0.0011, 0.0, 0.0], [-1.0, 0.0, 0.0], 0.001, "m")
+        .toml();
+    let sc = parse_scene("blowup.toml", &text, &[]).unwrap();
     assert!(
         sc.phys.dt > sc.limits.rayleigh_s,
         "the case must be over the Rayleigh limit"
     );
-    match sim::run(
-        &sc,
-        &SimOptions {
-            quiet: true,
-            ..Default::default()
-        },
-    ) {
+    match run_quiet(&sc) {
         Err(e) => {
             let msg = e.to_string();
             assert!(
@@ -240,14 +177,7 @@ material = "m"
 fn packing_10k_ends_with_a_dense_core() {
     let sc =
         dembal::config::load_scene(Path::new("experiments/scenes/packing-10k.toml"), &[]).unwrap();
-    let out = sim::run(
-        &sc,
-        &SimOptions {
-            quiet: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let out = run_quiet(&sc).unwrap();
     let phi = out.summary.metrics["core_solid_fraction"];
     println!(
         "packing-10k core solid fraction {phi:.4}, {:.3e} particle-steps/s",

@@ -362,113 +362,55 @@ fn acc_row(
 }
 
 fn accuracy_runs() -> Vec<Row> {
-    let pk = |sf: f64, cn: f64| {
-        vec![
+    // A packing run: (dt_rayleigh, youngs_modulus_divisor, neighbour_skin), wall time, core
+    // solid fraction and coordination number.
+    let pk = |id, matrix, [dt, ediv, skin]: [f64; 3], wall, sf, cn| {
+        let metrics = [
             ("metric_core_solid_fraction", sf),
             ("metric_coordination_number", cn),
             ("metric_mean_overlap_over_d", 0.001),
             ("metric_max_overlap_over_d", 0.01),
-        ]
+        ];
+        acc_row(id, matrix, "packing", dt, ediv, skin, wall, &metrics)
     };
-    let dr = |a: f64| {
-        vec![
-            ("metric_repose_angle_steady_deg", a),
+    // A drum run (no divisor, skin 0.0005): dt_rayleigh, wall time, steady angle of repose.
+    let dr = |id, matrix, dt, wall, angle| {
+        let metrics = [
+            ("metric_repose_angle_steady_deg", angle),
             ("metric_max_overlap_over_d", 0.02),
-        ]
+        ];
+        acc_row(id, matrix, "drum", dt, 1.0, 0.0005, wall, &metrics)
     };
     vec![
         // packing: reference speed 0.01.
-        acc_row(
-            "ref_p",
-            "reference",
-            "packing",
-            0.05,
-            1.0,
-            0.0005,
-            100.0,
-            &pk(0.60, 6.0),
-        ),
+        pk("ref_p", "reference", [0.05, 1.0, 0.0005], 100.0, 0.60, 6.0),
         // A: error 1 %, speed 0.02: dominated by E (faster and exact).
-        acc_row(
-            "A",
-            "sweep",
-            "packing",
-            0.1,
-            1.0,
-            0.0005,
-            50.0,
-            &pk(0.603, 6.06),
-        ),
+        pk("A", "sweep", [0.1, 1.0, 0.0005], 50.0, 0.603, 6.06),
         // B: error 4 %, speed 0.04: front; the recommendation.
-        acc_row(
-            "B",
-            "sweep",
-            "packing",
-            0.2,
-            1.0,
-            0.0005,
-            25.0,
-            &pk(0.612, 6.24),
-        ),
+        pk("B", "sweep", [0.2, 1.0, 0.0005], 25.0, 0.612, 6.24),
         // C: error 10 %, speed 0.08: front (the fastest), over the limit.
-        acc_row(
-            "C",
-            "sweep",
-            "packing",
-            0.4,
-            1.0,
-            0.0005,
-            12.5,
-            &pk(0.66, 6.0),
-        ),
+        pk("C", "sweep", [0.4, 1.0, 0.0005], 12.5, 0.66, 6.0),
         // D: error 5 %, speed 0.025: dominated by B.
-        acc_row(
-            "D",
-            "sweep",
-            "packing",
-            0.05,
-            10.0,
-            0.0005,
-            40.0,
-            &pk(0.618, 6.3),
-        ),
+        pk("D", "sweep", [0.05, 10.0, 0.0005], 40.0, 0.618, 6.3),
         // E: exact, speed 1/30: front.
-        acc_row(
-            "E",
-            "sweep",
-            "packing",
-            0.05,
-            1.0,
-            0.001,
-            30.0,
-            &pk(0.60, 6.0),
-        ),
+        pk("E", "sweep", [0.05, 1.0, 0.001], 30.0, 0.60, 6.0),
         // drum: no flowing-layer velocity column (skipped); every run over 5 %.
-        acc_row(
-            "ref_d",
-            "reference",
-            "drum",
-            0.05,
-            1.0,
-            0.0005,
-            100.0,
-            &dr(30.0),
-        ),
+        dr("ref_d", "reference", 0.05, 100.0, 30.0),
         // A second reference seed: the reference is the mean (30.5), the floor 0.5 / 30.5.
-        acc_row(
-            "ref_d2",
-            "reference",
-            "drum",
-            0.05,
-            1.0,
-            0.0005,
-            100.0,
-            &dr(31.0),
-        ),
-        acc_row("F", "sweep", "drum", 0.1, 1.0, 0.0005, 50.0, &dr(33.0)),
-        acc_row("G", "sweep", "drum", 0.2, 1.0, 0.0005, 20.0, &dr(36.0)),
-        acc_row("H", "sweep", "drum", 0.4, 1.0, 0.0005, 25.0, &dr(39.0)),
+        dr("ref_d2", "reference", 0.05, 100.0, 31.0),
+        dr("F", "sweep", 0.1, 50.0, 33.0),
+        dr("G", "sweep", 0.2, 20.0, 36.0),
+        dr("H", "sweep", 0.4, 25.0, 39.0),
     ]
+}
+
+/// The ids of a case's runs on its Pareto front, in order.
+fn front(case: &accuracy::CaseAccuracy) -> Vec<&str> {
+    case.runs
+        .iter()
+        .filter(|r| r.pareto)
+        .map(|r| r.id.as_str())
+        .collect()
 }
 
 #[test]
@@ -494,13 +436,7 @@ fn speed_against_error_finds_the_known_front_and_recommendation() {
     );
     let ids: Vec<&str> = packing.runs.iter().map(|r| r.id.as_str()).collect();
     assert_eq!(ids, ["A", "B", "C", "D", "E"]);
-    let front: Vec<&str> = packing
-        .runs
-        .iter()
-        .filter(|r| r.pareto)
-        .map(|r| r.id.as_str())
-        .collect();
-    assert_eq!(front, ["B", "C", "E"]);
+    assert_eq!(front(packing), ["B", "C", "E"]);
     let errs: Vec<f64> = packing.runs.iter().map(|r| r.error).collect();
     for (e, want) in errs.iter().zip([0.01, 0.04, 0.10, 0.05, 0.0]) {
         assert!((e - want).abs() < 1e-9, "{errs:?}");
@@ -532,14 +468,8 @@ fn speed_against_error_finds_the_known_front_and_recommendation() {
     );
     assert_eq!(packing.reference_repeats, 1);
     assert_eq!(packing.noise_floor, 0.0);
-    let front: Vec<&str> = drum
-        .runs
-        .iter()
-        .filter(|r| r.pareto)
-        .map(|r| r.id.as_str())
-        .collect();
     // F (10 %, 0.02), G (20 %, 0.05); H (30 %, 0.04) is dominated by G.
-    assert_eq!(front, ["F", "G"]);
+    assert_eq!(front(drum), ["F", "G"]);
 
     let md = report(dir).unwrap();
     keep(dir, "accuracy");

@@ -9,46 +9,31 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::scenes::{insertion, Material, SceneToml, Table};
+
 /// A small packing: `count` spheres of 2 mm falling into a 30 mm box.
 pub fn small_scene(name: &str, count: usize, end_time: f64) -> String {
-    format!(
-        r#"name = "{name}"
-case = "packing"
-dt = 1e-5
-end_time = {end_time}
-seed = 7
-allow_unsafe_dt = false
-
-[domain]
-min = [-0.015, -0.015, 0.0]
-max = [0.015, 0.015, 0.04]
-
-[materials.glass]
-density = 1000.0
-youngs_modulus = 1.0e6
-poisson = 0.3
-restitution = 0.9
-friction = 0.3
-
-[[walls]]
-type = "box"
-name = "box"
-min = [-0.015, -0.015, 0.0]
-max = [0.015, 0.015, 0.04]
-material = "glass"
-
-[[insertion]]
-region = {{ min = [-0.014, -0.014, 0.002], max = [0.014, 0.014, 0.038] }}
-count = {count}
-diameter = 0.002
-# No jitter: on the sparse lattice of a few particles it can push one through a wall.
-jitter = 0.0
-material = "glass"
-
-[output]
-every = 0.002
-"#
-    )
+    SceneToml::new(name, 1e-5, end_time)
+        .key("case", "packing")
+        .key("seed", 7)
+        .key("allow_unsafe_dt", false)
+        .domain([-0.015, -0.015, 0.0], [0.015, 0.015, 0.04])
+        .material("glass", Material::new(1000.0, 1.0e6, 0.9, 0.3))
+        .named_box_walls("box", "glass")
+        .table(
+            insertion(
+                [-0.014, -0.014, 0.002],
+                [0.014, 0.014, 0.038],
+                count,
+                "glass",
+            )
+            .key("diameter", 0.002)
+            // No jitter: on the sparse lattice of a few particles it can push one
+            // through a wall.
+            .key("jitter", 0.0),
+        )
+        .table(Table::new("[output]").key("every", 0.002))
+        .toml()
 }
 
 /// A temporary folder with `scenes/small.toml` and `exp.toml` (the given experiment text).
@@ -289,6 +274,20 @@ fn bad_experiment_files_name_the_key() {
     assert_eq!(e.key, "dt", "{e}");
 }
 
+/// The table `dir/NAME.parquet`, which must have every one of `columns`.
+fn table_with(dir: &Path, name: &str, columns: &[&str]) -> polars::prelude::DataFrame {
+    let path = dir.join(format!("{name}.parquet"));
+    let df = dembal::results::tables::read_parquet(&path).unwrap();
+    for c in columns {
+        assert!(
+            df.column(c).is_ok(),
+            "{name} has no column {c}: {:?}",
+            df.get_column_names()
+        );
+    }
+    df
+}
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_dembal"))
 }
@@ -519,30 +518,27 @@ fn tables_report_and_dry_run() {
     .unwrap();
     assert!(out.all_passed());
     assert_eq!((out.merged.runs, out.merged.lb_events), (4, 0));
-    let runs = dembal::results::tables::read_parquet(&exp.output.join("runs.parquet")).unwrap();
-    for c in [
-        "run_id",
-        "config_id",
-        "case",
-        "repeat",
-        "seed",
-        "neighbour_skin",
-        "params",
-        "wall_s",
-        "particles",
-        "git_commit",
-        "git_dirty",
-        "host",
-        "cpu",
-        "dembal_version",
-        "started_utc",
-    ] {
-        assert!(
-            runs.column(c).is_ok(),
-            "runs has no column {c}: {:?}",
-            runs.get_column_names()
-        );
-    }
+    let runs = table_with(
+        &exp.output,
+        "runs",
+        &[
+            "run_id",
+            "config_id",
+            "case",
+            "repeat",
+            "seed",
+            "neighbour_skin",
+            "params",
+            "wall_s",
+            "particles",
+            "git_commit",
+            "git_dirty",
+            "host",
+            "cpu",
+            "dembal_version",
+            "started_utc",
+        ],
+    );
     assert!(runs
         .get_column_names()
         .iter()
@@ -553,8 +549,7 @@ fn tables_report_and_dry_run() {
             && steps.column("run_id").is_ok()
             && steps.column("git_commit").is_ok()
     );
-    let lb = dembal::results::tables::read_parquet(&exp.output.join("lb_events.parquet")).unwrap();
-    assert!(lb.column("imbalance_before").is_ok());
+    table_with(&exp.output, "lb_events", &["imbalance_before"]);
     let listing = dembal::runner::listing(&exp, &plan);
     assert_eq!(
         listing.lines().filter(|l| l.contains(" done ")).count(),
@@ -593,31 +588,29 @@ small = "scenes/small.toml"
     let out = execute(&exp, &plan, &opts).unwrap();
     assert!(out.all_passed());
     assert!(out.merged.lb_events > 0);
-    let lb = dembal::results::tables::read_parquet(&exp.output.join("lb_events.parquet")).unwrap();
-    for c in [
-        "run_id",
-        "step",
-        "reason",
-        "imbalance_before",
-        "migrated_particles",
-        "git_commit",
-    ] {
-        assert!(
-            lb.column(c).is_ok(),
-            "lb_events has no column {c}: {:?}",
-            lb.get_column_names()
-        );
-    }
-    let runs = dembal::results::tables::read_parquet(&exp.output.join("runs.parquet")).unwrap();
-    for c in [
-        "balance_scheme",
-        "balance_ranks",
-        "balance_every",
-        "modelled_parallel_s",
-        "lb_count",
-    ] {
-        assert!(runs.column(c).is_ok(), "runs has no column {c}");
-    }
+    table_with(
+        &exp.output,
+        "lb_events",
+        &[
+            "run_id",
+            "step",
+            "reason",
+            "imbalance_before",
+            "migrated_particles",
+            "git_commit",
+        ],
+    );
+    table_with(
+        &exp.output,
+        "runs",
+        &[
+            "balance_scheme",
+            "balance_ranks",
+            "balance_every",
+            "modelled_parallel_s",
+            "lb_count",
+        ],
+    );
     let md = dembal::results::report::report(&exp.output).unwrap();
     assert!(md.contains("speedup") && md.contains("Rebalances"), "{md}");
     assert!(md.contains("modelled_parallel_s"), "{md}");

@@ -9,6 +9,8 @@ use dembal::config::scene::load_scene;
 use dembal::sim::Simulation;
 use std::path::PathBuf;
 
+use crate::scenes::balance_sets;
+
 const CHECK_EVERY: u64 = 250;
 
 fn preset(name: &str) -> PathBuf {
@@ -93,27 +95,6 @@ fn trace(name: &str, extra: &[String]) -> Trace {
     }
 }
 
-/// The decomposition keys of one run: a rebalance (or a dynamic check) every 100 steps of
-/// the scene's `dt`, `once` a third of the way into the run.
-fn balance_sets(
-    ranks: usize,
-    partitioner: &str,
-    weight: &str,
-    scheme: &str,
-    dt: f64,
-    end: f64,
-) -> Vec<String> {
-    vec![
-        format!("balance.ranks={ranks}"),
-        format!("balance.partitioner=\"{partitioner}\""),
-        format!("balance.weight=\"{weight}\""),
-        format!("balance.scheme=\"{scheme}\""),
-        format!("balance.every={}", 100.0 * dt),
-        format!("balance.at={}", end / 3.0),
-        "balance.threshold=0.2".into(),
-    ]
-}
-
 fn check_preset(name: &str) {
     let base = load_scene(&preset(name), &shrink(name)).unwrap_or_else(|e| panic!("{e}"));
     let (dt, end) = (base.phys.dt, base.end_time);
@@ -127,7 +108,8 @@ fn check_preset(name: &str) {
     // the V-blender at R = 2 keeps both arms whole), but most must, or nothing was tested.
     let mut migrating = 0;
     for (p, s, r, w) in crate::invariance::decompositions(&[2, 3, 5, 8]) {
-        let t = trace(name, &balance_sets(r, p, w, s, dt, end));
+        // A rebalance (or a dynamic check) every 100 steps, `once` a third of the way in.
+        let t = trace(name, &balance_sets(r, p, w, s, 100.0 * dt, end / 3.0, 0.2));
         for (k, (a, b)) in reference.digests.iter().zip(&t.digests).enumerate() {
             assert_eq!(
                 a, b,

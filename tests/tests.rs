@@ -10,6 +10,7 @@ mod physics;
 mod report_figures;
 mod runner;
 mod scene_errors;
+mod scenes;
 mod slurm;
 mod small_presets;
 mod walls;

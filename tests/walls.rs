@@ -11,6 +11,8 @@ use dembal::dem::stability::hertz_max_overlap;
 use dembal::dem::{DemSystem, V3};
 use dembal::validate::HERTZ_DURATION_CONSTANT;
 
+use crate::scenes::{self, Material, SceneToml, Table};
+
 const R: f64 = 0.001;
 const RHO: f64 = 2500.0;
 const Y: f64 = 1.0e8;
@@ -32,14 +34,20 @@ fn static_overlap() -> f64 {
     (mass() * G / (4.0 / 3.0 * y_eff() * R.sqrt())).powf(2.0 / 3.0)
 }
 
+/// The scene of every case here: the walls and particles given, material `m` with the given
+/// restitution and friction, no rolling resistance.
+fn scene(walls: &str, particles: &str, dt: f64, gravity: f64, e: f64, mu: f64) -> SceneToml {
+    SceneToml::new("walls", dt, 1.0)
+        .key("gravity", [0.0, 0.0, gravity])
+        .domain([-0.2; 3], [0.2; 3])
+        .material("m", Material::new(RHO, Y, e, mu).poisson(NU).rolling(0.0))
+        .table(Table::new("[contact]").key("rolling", "none"))
+        .raw(walls)
+        .raw(particles)
+}
+
 fn scene_text(walls: &str, particles: &str, dt: f64, gravity: f64, e: f64, mu: f64) -> String {
-    format!(
-        "name = \"walls\"\ndt = {dt:e}\nend_time = 1.0\ngravity = [0.0, 0.0, {gravity}]\n\
-         [domain]\nmin = [-0.2, -0.2, -0.2]\nmax = [0.2, 0.2, 0.2]\n\
-         [materials.m]\ndensity = {RHO}\nyoungs_modulus = {Y}\npoisson = {NU}\n\
-         restitution = {e}\nfriction = {mu}\nrolling_friction = 0.0\n\
-         [contact]\nrolling = \"none\"\n{walls}\n{particles}"
-    )
+    scene(walls, particles, dt, gravity, e, mu).toml()
 }
 
 fn system(walls: &str, particles: &str, dt: f64, gravity: f64, e: f64, mu: f64) -> DemSystem {
@@ -52,11 +60,10 @@ fn system(walls: &str, particles: &str, dt: f64, gravity: f64, e: f64, mu: f64) 
 }
 
 fn particle(x: V3, v: V3, w: V3) -> String {
-    format!(
-        "[[particles]]\nposition = [{:e}, {:e}, {:e}]\nvelocity = [{:e}, {:e}, {:e}]\n\
-         spin = [{:e}, {:e}, {:e}]\nradius = {R}\nmaterial = \"m\"\n",
-        x.x, x.y, x.z, v.x, v.y, v.z, w.x, w.y, w.z
-    )
+    let spin: [f64; 3] = w.into();
+    scenes::particle(x.into(), v.into(), R, "m")
+        .key("spin", spin)
+        .to_string()
 }
 
 fn close(what: &str, expected: f64, measured: f64, rel: f64) {
@@ -269,44 +276,46 @@ fn hitting_rotating_walls() {
 
 #[test]
 fn rectangle_edge_and_corner_contacts() {
-    // Past the edge x = 0.05 of the floor rectangle, at 45 degrees below the edge: the contact
-    // is with the edge, normal along (-1, 0, 1)/sqrt 2, at the distance to the edge line.
     let d = 0.1 * R;
-    let s = (R - d) / 2f64.sqrt();
-    let sys = system(
-        RECT_FLOOR,
-        &particle(V3::new(0.05 + s, 0.0, -s), V3::zeros(), V3::zeros()),
-        2e-6,
-        0.0,
-        0.5,
-        0.3,
-    );
-    let f = sys.particles().force[0];
-    close("edge: force magnitude", hertz(d), f.norm(), 1e-9);
-    close(
-        "edge: direction",
-        1.0,
-        f.dot(&V3::new(1.0, 0.0, -1.0).normalize()) / f.norm(),
-        1e-12,
-    );
-    // Beyond the corner (0.05, 0.03, 0) along the diagonal (1, 1, 1)/sqrt 3.
-    let s = (R - d) / 3f64.sqrt();
-    let sys = system(
-        RECT_FLOOR,
-        &particle(V3::new(0.05 + s, 0.03 + s, s), V3::zeros(), V3::zeros()),
-        2e-6,
-        0.0,
-        0.5,
-        0.3,
-    );
-    let f = sys.particles().force[0];
-    close("corner: force magnitude", hertz(d), f.norm(), 1e-9);
-    close(
-        "corner: direction",
-        1.0,
-        f.dot(&V3::new(1.0, 1.0, 1.0).normalize()) / f.norm(),
-        1e-12,
-    );
+    let (s2, s3) = ((R - d) / 2f64.sqrt(), (R - d) / 3f64.sqrt());
+    for (what, x, normal) in [
+        // Past the edge x = 0.05 of the floor rectangle, at 45 degrees below the edge: the
+        // contact is with the edge, normal along (-1, 0, 1)/sqrt 2, at the distance to the
+        // edge line.
+        (
+            "edge",
+            V3::new(0.05 + s2, 0.0, -s2),
+            V3::new(1.0, 0.0, -1.0),
+        ),
+        // Beyond the corner (0.05, 0.03, 0) along the diagonal (1, 1, 1)/sqrt 3.
+        (
+            "corner",
+            V3::new(0.05 + s3, 0.03 + s3, s3),
+            V3::new(1.0, 1.0, 1.0),
+        ),
+    ] {
+        let sys = system(
+            RECT_FLOOR,
+            &particle(x, V3::zeros(), V3::zeros()),
+            2e-6,
+            0.0,
+            0.5,
+            0.3,
+        );
+        let f = sys.particles().force[0];
+        close(
+            &format!("{what}: force magnitude"),
+            hertz(d),
+            f.norm(),
+            1e-9,
+        );
+        close(
+            &format!("{what}: direction"),
+            1.0,
+            f.dot(&normal.normalize()) / f.norm(),
+            1e-12,
+        );
+    }
 }
 
 // The V-blender of the tests: apex at the origin, bisector +z, arm A towards +x, 40 degrees,
@@ -754,9 +763,10 @@ fn a_particle_leaving_a_decomposed_run_is_removed_and_counted() {
     let parts = particle(V3::new(0.0, 0.0, 0.002), V3::zeros(), V3::zeros())
         + &particle(V3::new(0.01, 0.0, 0.002), V3::zeros(), V3::zeros())
         + &particle(V3::new(0.08, 0.0, 0.01), V3::zeros(), V3::zeros());
-    let text = scene_text(RECT_FLOOR, &parts, 5e-6, -G, 0.5, 0.3)
-        .replace("end_time = 1.0", "end_time = 0.3")
-        + "[balance]\nranks = 2\n";
+    let text = scene(RECT_FLOOR, &parts, 5e-6, -G, 0.5, 0.3)
+        .key("end_time", 0.3)
+        .table(Table::new("[balance]").key("ranks", 2))
+        .toml();
     let path = std::env::temp_dir().join(format!("dembal-fall-{}.toml", std::process::id()));
     std::fs::write(&path, text).unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_dembal"))
