@@ -17,9 +17,13 @@
 //! as fast and at most as wrong, and better in one of the two). The recommendation: the
 //! fastest run with an error under [`ERROR_LIMIT`].
 
-use super::figures::{mean_std, num, slug, text, Figures};
+use super::columns as c;
+use super::figure_list::{Figures, FIGURES_DIR};
+use super::format::{self, markdown_table, percent, slug, Digits};
+use super::frame::{
+    first_run, is_numeric, mean_std, num, num_or_none, param_columns, text, text_or,
+};
 use super::plots::{self, Labels, LineOptions};
-use super::report::param_columns;
 use polars::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -31,20 +35,20 @@ pub const ERROR_LIMIT: f64 = 0.05;
 pub const REFERENCE: &str = "reference";
 
 /// The overlap columns reported for every case (not part of the error).
-pub const OVERLAPS: [&str; 2] = ["metric_mean_overlap_over_d", "metric_max_overlap_over_d"];
+pub const OVERLAPS: [&str; 2] = [c::METRIC_MEAN_OVERLAP_OVER_D, c::METRIC_MAX_OVERLAP_OVER_D];
 
 /// The reference quantities of a case (runs-table columns).
 pub fn quantities(case: &str) -> &'static [&'static str] {
     match case {
-        "packing" => &["metric_core_solid_fraction", "metric_coordination_number"],
+        "packing" => &[c::METRIC_CORE_SOLID_FRACTION, c::METRIC_COORDINATION_NUMBER],
         // The steady-state means over the second half of the run (cases/drum.rs): a single
         // snapshot's angle scatters by a degree or two with the surface's avalanches.
         "drum" => &[
-            "metric_repose_angle_steady_deg",
-            "metric_flowing_layer_velocity_steady_m_s",
+            c::METRIC_REPOSE_ANGLE_STEADY_DEG,
+            c::METRIC_FLOWING_LAYER_VELOCITY_STEADY_M_S,
         ],
-        "silo" => &["metric_mass_flow_rate_kg_s"],
-        "vblender" => &["metric_lacey_mixing_index"],
+        "silo" => &[c::METRIC_MASS_FLOW_RATE_KG_S],
+        "vblender" => &[c::METRIC_LACEY_MIXING_INDEX],
         _ => &[],
     }
 }
@@ -119,7 +123,7 @@ pub fn recommend(runs: &[RunAccuracy], limit: f64) -> Option<usize> {
 
 /// True when the runs table has reference runs (a `matrix` value "reference").
 pub fn applies(runs: &DataFrame) -> bool {
-    text(runs, "matrix").is_some_and(|m| m.iter().any(|x| x.as_deref() == Some(REFERENCE)))
+    text(runs, c::MATRIX).is_some_and(|m| m.iter().any(|x| x.as_deref() == Some(REFERENCE)))
 }
 
 /// The analysis per case (sorted by case); empty when there are no reference runs.
@@ -128,54 +132,43 @@ pub fn analyse(runs: &DataFrame) -> anyhow::Result<Vec<CaseAccuracy>> {
         return Ok(Vec::new());
     }
     let n = runs.height();
-    let col_text = |c: &str| -> Vec<String> {
-        text(runs, c)
-            .map(|v| v.into_iter().map(|x| x.unwrap_or_default()).collect())
-            .unwrap_or_else(|| vec![String::new(); n])
-    };
-    let col_num = |c: &str| num(runs, c).unwrap_or_else(|| vec![None; n]);
-    let matrix = col_text("matrix");
-    let case = col_text("case");
-    let run_id = col_text("run_id");
-    let config = if runs.column("config_id").is_ok() {
-        col_text("config_id")
+    let col_text = |col: &str| text_or(runs, col, "");
+    let col_num = |col: &str| num_or_none(runs, col);
+    let matrix = col_text(c::MATRIX);
+    let case = col_text(c::CASE);
+    let run_id = col_text(c::RUN_ID);
+    let config = if runs.column(c::CONFIG_ID).is_ok() {
+        col_text(c::CONFIG_ID)
     } else {
         run_id.clone()
     };
-    let repeat = col_num("repeat");
-    let sim_t = col_num("simulated_time");
-    let wall = col_num("wall_s");
-    let psps = col_num("particle_steps_per_s");
+    let repeat = col_num(c::REPEAT);
+    let sim_t = col_num(c::SIMULATED_TIME);
+    let wall = col_num(c::WALL_S);
+    let psps = col_num(c::PARTICLE_STEPS_PER_S);
     let speed: Vec<Option<f64>> = (0..n)
         .map(|i| match (sim_t[i], wall[i]) {
             (Some(t), Some(w)) if w > 0.0 => Some(t / w),
             _ => None,
         })
         .collect();
-    let overlaps: Vec<Vec<Option<f64>>> = OVERLAPS.iter().map(|c| col_num(c)).collect();
-    let params_all: Vec<String> = param_columns(runs)
+    let overlaps: Vec<Vec<Option<f64>>> = OVERLAPS.iter().map(|col| col_num(col)).collect();
+    // Parameter values as they read exactly (they name a configuration), not rounded.
+    let param_vals: Vec<(String, Vec<String>)> = param_columns(runs)
         .into_iter()
-        .filter(|c| c != "case")
-        .collect();
-    let param_vals: Vec<(String, Vec<String>)> = params_all
-        .iter()
-        .map(|c| {
-            (
-                c.clone(),
-                match num(runs, c).filter(|_| is_numeric(runs, c)) {
-                    Some(v) => v
-                        .into_iter()
-                        .map(|x| x.map(compact).unwrap_or_else(|| "–".into()))
-                        .collect(),
-                    None => text(runs, c)
-                        .map(|v| {
-                            v.into_iter()
-                                .map(|x| x.unwrap_or_else(|| "–".into()))
-                                .collect()
-                        })
-                        .unwrap_or_else(|| vec!["–".into(); n]),
-                },
-            )
+        .filter(|p| p != c::CASE)
+        .map(|p| {
+            let vals = match num(runs, &p).filter(|_| is_numeric(runs, &p)) {
+                Some(v) => v
+                    .into_iter()
+                    .map(|x| {
+                        x.map(|x| format::number(x, Digits::Exact))
+                            .unwrap_or_else(|| "–".into())
+                    })
+                    .collect(),
+                None => text_or(runs, &p, "–"),
+            };
+            (p, vals)
         })
         .collect();
 
@@ -186,28 +179,18 @@ pub fn analyse(runs: &DataFrame) -> anyhow::Result<Vec<CaseAccuracy>> {
     cases.sort();
     cases.dedup();
     let mut out = Vec::new();
-    for c in cases {
-        let rows: Vec<usize> = (0..n).filter(|&i| case[i] == c).collect();
-        let r = rows
-            .iter()
-            .copied()
-            .filter(|&i| matrix[i] == REFERENCE)
-            .min_by(|&a, &b| {
-                repeat[a]
-                    .unwrap_or(0.0)
-                    .total_cmp(&repeat[b].unwrap_or(0.0))
-                    .then(run_id[a].cmp(&run_id[b]))
-            })
-            .expect("a reference row");
+    for this in cases {
+        let rows: Vec<usize> = (0..n).filter(|&i| case[i] == this).collect();
         let ref_rows: Vec<usize> = rows
             .iter()
             .copied()
             .filter(|&i| matrix[i] == REFERENCE)
             .collect();
+        let r = first_run(ref_rows.iter().copied(), &repeat, &run_id).expect("a reference row");
         let mut reference = Vec::new();
         let mut qcols = Vec::new();
         let mut noise_floor: f64 = 0.0;
-        for q in quantities(&c) {
+        for q in quantities(&this) {
             if let Some(v) = num(runs, q) {
                 let x: Vec<f64> = ref_rows.iter().filter_map(|&i| v[i]).collect();
                 if !x.is_empty() {
@@ -306,7 +289,7 @@ pub fn analyse(runs: &DataFrame) -> anyhow::Result<Vec<CaseAccuracy>> {
         }
         let recommended = recommend(&list, ERROR_LIMIT);
         out.push(CaseAccuracy {
-            case: c,
+            case: this,
             reference_id: run_id[r].clone(),
             reference,
             reference_speed: speed[r].unwrap_or(f64::NAN),
@@ -321,28 +304,21 @@ pub fn analyse(runs: &DataFrame) -> anyhow::Result<Vec<CaseAccuracy>> {
     Ok(out)
 }
 
-fn is_numeric(df: &DataFrame, c: &str) -> bool {
-    df.column(c).is_ok_and(|c| c.dtype().is_primitive_numeric())
-}
-
-/// A parameter value as short as it reads exactly: 0.2, 0.0005, 10.
-pub fn compact(v: f64) -> String {
-    format!("{v}")
-}
-
+/// A measured value as in the report's tables (four significant digits).
 fn fmt(v: f64) -> String {
-    super::report::cell(&AnyValue::Float64(v))
+    format::number(v, Digits::Significant(4))
 }
 
+/// A relative error as a percentage, "–" when there is none.
 fn pct(v: Option<f64>) -> String {
     match v {
-        Some(x) if x.is_finite() => format!("{:.2} %", 100.0 * x),
+        Some(x) if x.is_finite() => percent(x, 2),
         _ => "–".into(),
     }
 }
 
 fn short_quantity(q: &str) -> String {
-    q.trim_start_matches("metric_").to_string()
+    q.trim_start_matches(c::METRIC_PREFIX).to_string()
 }
 
 /// The parameters of a run as `k = v, ...`.
@@ -359,27 +335,13 @@ fn point_label(params: &[(String, String)]) -> String {
     params
         .iter()
         .map(|(k, v)| match k.as_str() {
-            "dt_rayleigh" => format!("dt/tR {v}"),
-            "youngs_modulus_divisor" => format!("E/{v}"),
-            "neighbour_skin" => format!("skin {v} m"),
-            other => format!("{} {v}", other.trim_start_matches("balance_")),
+            c::DT_RAYLEIGH => format!("dt/tR {v}"),
+            c::YOUNGS_MODULUS_DIVISOR => format!("E/{v}"),
+            c::NEIGHBOUR_SKIN => format!("skin {v} m"),
+            other => format!("{} {v}", other.trim_start_matches(c::BALANCE_PREFIX)),
         })
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-fn md_table(head: &[String], rows: &[Vec<String>]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s, "| {} |", head.join(" | "));
-    let _ = writeln!(
-        s,
-        "|{}|",
-        head.iter().map(|_| "---").collect::<Vec<_>>().join("|")
-    );
-    for r in rows {
-        let _ = writeln!(s, "| {} |", r.join(" | "));
-    }
-    s
 }
 
 /// The markdown section (without figures): a table of every run, the Pareto points and the
@@ -397,8 +359,8 @@ pub fn markdown(cases: &[CaseAccuracy]) -> String {
          seed-to-seed spread is the error floor: below it a difference does not rank runs). Speed: simulated \
          seconds per wall second (simulated_time / wall_s); particle-steps/s as measured. \
          Pareto: no other run at least as fast and at most as wrong (better in one). \
-         Recommended: the fastest run with an error under {:.0} %.\n",
-        100.0 * ERROR_LIMIT
+         Recommended: the fastest run with an error under {}.\n",
+        percent(ERROR_LIMIT, 0)
     );
     for c in cases {
         let _ = writeln!(md, "### {}\n", c.case);
@@ -474,7 +436,7 @@ pub fn markdown(cases: &[CaseAccuracy]) -> String {
                 row
             })
             .collect();
-        md.push_str(&md_table(&head, &rows));
+        md.push_str(&markdown_table(&head, &rows));
         md.push('\n');
         let mut front: Vec<&RunAccuracy> = c.runs.iter().filter(|r| r.pareto).collect();
         front.sort_by(|a, b| a.error.total_cmp(&b.error));
@@ -498,7 +460,7 @@ pub fn markdown(cases: &[CaseAccuracy]) -> String {
                 let r = &c.runs[k];
                 let _ = writeln!(
                     md,
-                    "**Recommendation ({})**: `{}` with {}: {} simulated s per wall s ({:.3}x the reference), {} particle-steps/s, error {}.\n",
+                    "**Recommendation ({})**: `{}` with {}: {} simulated s per wall s ({}x the reference), {} particle-steps/s, error {}.\n",
                     c.case,
                     r.id,
                     if r.params.is_empty() {
@@ -507,7 +469,7 @@ pub fn markdown(cases: &[CaseAccuracy]) -> String {
                         describe(&r.params)
                     },
                     fmt(r.speed),
-                    r.speed / c.reference_speed,
+                    format::number(r.speed / c.reference_speed, Digits::Decimals(3)),
                     fmt(r.particle_steps_per_s),
                     pct(Some(r.error)),
                 );
@@ -515,9 +477,9 @@ pub fn markdown(cases: &[CaseAccuracy]) -> String {
             None => {
                 let _ = writeln!(
                     md,
-                    "**Recommendation ({})**: none: no run has an error under {:.0} %.\n",
+                    "**Recommendation ({})**: none: no run has an error under {}.\n",
                     c.case,
-                    100.0 * ERROR_LIMIT
+                    percent(ERROR_LIMIT, 0)
                 );
             }
         }
@@ -530,7 +492,7 @@ pub fn markdown(cases: &[CaseAccuracy]) -> String {
 /// (`particle_steps_vs_error_<case>.png`). Errors of 0 are drawn a decade under the smallest
 /// other error.
 pub fn draw(dir: &Path, cases: &[CaseAccuracy], out: &mut Figures) {
-    let fig_dir = dir.join("figures");
+    let fig_dir = dir.join(FIGURES_DIR);
     for c in cases {
         if c.runs.is_empty() {
             continue;

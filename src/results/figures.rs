@@ -18,96 +18,21 @@
 //! - `imbalance_<case>_<scheme>.png`: `weight_imbalance` and `load_imbalance` of the steps
 //!   table against time for one run per scheme (the first partitioner, weight, ranks and value
 //!   of every other varying parameter; the first repeat), its rebalances as vertical lines.
+//! - `series_<case>.png`: the case's sampled scene metric (silo, drum, V-blender) against
+//!   time, one line per run (see `SERIES`).
 //!
 //! The speed-against-error figures are drawn by [`crate::results::accuracy`].
 
-use super::plots::{self, BarSeries, Labels, LineOptions, Series, BALANCING_RED};
-use super::report::{cell, distinct, has, param_columns};
+use super::columns as c;
+use super::figure_list::{Figures, FIGURES_DIR};
+use super::format::{self, slug, Digits};
+use super::frame::{
+    distinct, first_run, has, mean_std, num, num_or_none, param_columns, text, text_or, time_column,
+};
+use super::plots::{self, BarLayout, BarSeries, Labels, LineOptions, Series, BALANCING_RED};
 use polars::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// One drawn figure: its path relative to the results folder (`figures/x.png`) and caption.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Figure {
-    pub file: String,
-    pub caption: String,
-}
-
-/// What [`draw_all`] produced: the figures, and notes on figures that could not be drawn.
-#[derive(Clone, Debug, Default)]
-pub struct Figures {
-    pub figures: Vec<Figure>,
-    pub notes: Vec<String>,
-}
-
-impl Figures {
-    /// Records the outcome of drawing one figure.
-    pub fn push(&mut self, file: &str, caption: String, result: anyhow::Result<()>) {
-        match result {
-            Ok(()) => self.figures.push(Figure {
-                file: format!("figures/{file}"),
-                caption,
-            }),
-            Err(e) => self.notes.push(format!("{file}: {e:#}")),
-        }
-    }
-}
-
-/// A column as numbers (cast to Float64; null or not castable: None). None if absent.
-pub fn num(df: &DataFrame, name: &str) -> Option<Vec<Option<f64>>> {
-    let c = df.column(name).ok()?;
-    let c = c.cast(&DataType::Float64).ok()?;
-    let s = c.as_materialized_series();
-    let ca = s.f64().ok()?;
-    Some((0..ca.len()).map(|i| ca.get(i)).collect())
-}
-
-/// A column as text (the report's cell formatting; null: None). None if absent.
-pub fn text(df: &DataFrame, name: &str) -> Option<Vec<Option<String>>> {
-    let c = df.column(name).ok()?;
-    Some(
-        (0..c.len())
-            .map(|i| match c.get(i) {
-                Ok(AnyValue::Null) | Err(_) => None,
-                Ok(v) => Some(cell(&v)),
-            })
-            .collect(),
-    )
-}
-
-/// Mean and sample standard deviation (0 for fewer than two values) of the finite values.
-pub fn mean_std(v: &[f64]) -> (f64, f64) {
-    let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return (f64::NAN, 0.0);
-    }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    if v.len() < 2 {
-        return (m, 0.0);
-    }
-    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
-    (m, var.sqrt())
-}
-
-/// A file-name-safe version of a value.
-pub fn slug(s: &str) -> String {
-    let mut out: String = s
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '.' {
-                c
-            } else {
-                '-'
-            }
-        })
-        .collect();
-    while out.contains("--") {
-        out = out.replace("--", "-");
-    }
-    out.trim_matches('-').to_string()
-}
 
 const SCHEME_ORDER: [&str; 4] = ["none", "once", "frequent", "dynamic"];
 
@@ -139,61 +64,55 @@ struct Runs<'a> {
 
 impl<'a> Runs<'a> {
     fn new(df: &'a DataFrame) -> Option<Self> {
-        let time_col = if has(df, "modelled_parallel_s") {
-            "modelled_parallel_s"
-        } else {
-            "wall_s"
-        };
+        let time_col = time_column(df);
         let time = num(df, time_col)?;
-        let n = df.height();
-        let case = text(df, "case")
-            .map(|v| v.into_iter().map(|c| c.unwrap_or_default()).collect())
-            .unwrap_or_else(|| vec![String::new(); n]);
         let varying = param_columns(df)
             .into_iter()
-            .filter(|c| c != "case" && distinct(df, c).len() > 1)
+            .filter(|p| p != c::CASE && distinct(df, p).len() > 1)
             .collect();
         Some(Runs {
             df,
-            n,
-            case,
+            n: df.height(),
+            case: text_or(df, c::CASE, ""),
             time,
             time_col,
             varying,
         })
     }
-    fn varies(&self, c: &str) -> bool {
-        self.varying.iter().any(|v| v == c)
+    fn varies(&self, col: &str) -> bool {
+        self.varying.iter().any(|v| v == col)
     }
-    fn text(&self, c: &str) -> Vec<String> {
-        text(self.df, c)
-            .map(|v| {
-                v.into_iter()
-                    .map(|x| x.unwrap_or_else(|| "–".into()))
-                    .collect()
-            })
-            .unwrap_or_else(|| vec!["–".into(); self.n])
+    /// A column as text, "–" for null or absent.
+    fn text(&self, col: &str) -> Vec<String> {
+        text_or(self.df, col, "–")
     }
-    fn num(&self, c: &str) -> Vec<Option<f64>> {
-        num(self.df, c).unwrap_or_else(|| vec![None; self.n])
+    fn num(&self, col: &str) -> Vec<Option<f64>> {
+        num_or_none(self.df, col)
     }
     fn cases(&self) -> Vec<String> {
-        let mut c: Vec<String> = Vec::new();
+        let mut cases: Vec<String> = Vec::new();
         for x in &self.case {
-            if !c.contains(x) {
-                c.push(x.clone());
+            if !cases.contains(x) {
+                cases.push(x.clone());
             }
         }
-        c.sort();
-        c
+        cases.sort();
+        cases
     }
+    /// The partitioner column: the parameter, else the summary's.
     fn partitioner_col(&self) -> Option<&'static str> {
-        ["balance_partitioner", "partitioner"]
+        [c::BALANCE_PARTITIONER, c::PARTITIONER]
             .into_iter()
-            .find(|c| has(self.df, c))
+            .find(|col| has(self.df, col))
+    }
+    /// The partitioner as text, "–" for every run when the table names none.
+    fn partitioner(&self) -> Vec<String> {
+        self.partitioner_col()
+            .map(|col| self.text(col))
+            .unwrap_or_else(|| vec!["–".into(); self.n])
     }
     fn time_label(&self) -> &'static str {
-        if self.time_col == "modelled_parallel_s" {
+        if self.time_col == c::MODELLED_PARALLEL_S {
             "modelled parallel time (s)"
         } else {
             "wall time (s)"
@@ -213,67 +132,72 @@ fn sorted_distinct<'b>(v: impl Iterator<Item = &'b String>) -> Vec<String> {
     out
 }
 
-/// Draws every figure the data supports into `<dir>/figures/`. PNGs left there from an
-/// earlier report that this one did not draw are removed.
+/// Draws every figure the data supports into `<dir>/figures/` (the report then removes the
+/// ones an earlier report left that this one did not draw).
 pub fn draw_all(
     dir: &Path,
     runs: &DataFrame,
     steps: Option<&DataFrame>,
     events: Option<&DataFrame>,
 ) -> Figures {
-    let mut out = Figures::default();
-    let fig_dir = dir.join("figures");
+    let mut out = Out {
+        dir: dir.join(FIGURES_DIR),
+        figs: Figures::default(),
+    };
     if let Some(r) = Runs::new(runs) {
         if r.n > 0 {
-            alpha_beta(&fig_dir, &r, &mut out);
+            alpha_beta(&r, &mut out);
             if let Some(ev) = events {
-                lb_cost(&fig_dir, &r, ev, &mut out);
+                lb_cost(&r, ev, &mut out);
             }
-            frequency_split(&fig_dir, &r, &mut out);
-            scheme_bars(&fig_dir, &r, &mut out);
+            frequency_split(&r, &mut out);
+            scheme_bars(&r, &mut out);
             if let Some(st) = steps {
-                imbalance(&fig_dir, &r, st, events, &mut out);
-                scene_series(&fig_dir, &r, st, &mut out);
+                imbalance(&r, st, events, &mut out);
+                scene_series(&r, st, &mut out);
             }
         }
     }
-    out
+    out.figs
 }
 
-/// The file-name prefixes of the report's figures (only these are ever removed as stale).
-pub const PREFIXES: [&str; 8] = [
-    "series_",
-    "time_vs_",
-    "lb_cost_vs_",
-    "time_split_vs_frequency_",
-    "time_by_scheme_",
-    "imbalance_",
-    "speed_vs_error_",
-    "particle_steps_vs_error_",
-];
+/// Where the figures go: the figures folder, and the list of what was drawn there.
+struct Out {
+    dir: PathBuf,
+    figs: Figures,
+}
 
-/// Removes the report's figures (`figures/<PREFIXES>*.png`) that are not in `keep` (paths
-/// relative to the results folder): left from an earlier report whose data supported them.
-/// Other files in `figures/` are left alone.
-pub fn remove_stale(dir: &Path, keep: &[Figure]) {
-    let Ok(rd) = std::fs::read_dir(dir.join("figures")) else {
-        return;
-    };
-    for e in rd.flatten() {
-        let p = e.path();
-        let name = e.file_name().to_string_lossy().to_string();
-        if p.extension().is_some_and(|x| x == "png") && PREFIXES.iter().any(|x| name.starts_with(x))
-        {
-            let rel = format!("figures/{}", e.file_name().to_string_lossy());
-            if !keep.iter().any(|f| f.file == rel) {
-                let _ = std::fs::remove_file(&p);
-            }
-        }
+impl Out {
+    fn path(&self, file: &str) -> PathBuf {
+        self.dir.join(file)
     }
-}
-
-fn path(fig_dir: &Path, file: &str) -> PathBuf {
-    fig_dir.join(file)
+    /// Draws a line chart (with `events` marked, when any) as `file` and records it, or why
+    /// it failed, with `caption`.
+    fn lines(
+        &mut self,
+        file: &str,
+        labels: &Labels,
+        series: &[Series],
+        events: &[f64],
+        opts: LineOptions,
+        caption: String,
+    ) {
+        let res = plots::time_series(&self.path(file), labels, series, events, "rebalance", opts);
+        self.figs.push(file, caption, res);
+    }
+    /// Draws a bar chart as `file` and records it, or why it failed, with `caption`.
+    fn bars(
+        &mut self,
+        file: &str,
+        labels: &Labels,
+        categories: &[String],
+        series: &[BarSeries],
+        layout: BarLayout,
+        caption: String,
+    ) {
+        let res = plots::bar_chart(&self.path(file), labels, categories, series, layout);
+        self.figs.push(file, caption, res);
+    }
 }
 
 /// Groups row indices by a key.
@@ -288,20 +212,60 @@ fn group<K: Ord>(
     m
 }
 
+/// `f(v)`, or nothing when the value is absent ("" or "–"): a panel's part of a file name or
+/// of a title.
+fn tag(v: &str, f: impl FnOnce(&str) -> String) -> String {
+    if v.is_empty() || v == "–" {
+        String::new()
+    } else {
+        f(v)
+    }
+}
+
+/// A series label: `f(v)`, or "all runs" when the value is absent ("–").
+fn series_label(v: &str, f: impl FnOnce(&str) -> String) -> String {
+    if v == "–" {
+        "all runs".to_string()
+    } else {
+        f(v)
+    }
+}
+
+/// The mean of `value` over the rows at each x (error bars: the standard deviation).
+fn mean_series(
+    label: String,
+    rows: impl Iterator<Item = usize>,
+    x: impl Fn(usize) -> f64,
+    value: impl Fn(usize) -> Option<f64>,
+) -> Series {
+    let mut s = Series::new(label, Vec::new(), Vec::new());
+    let mut e = Vec::new();
+    for (x, rows) in group(rows, |i| Ordered(x(i))) {
+        let v: Vec<f64> = rows.iter().filter_map(|&i| value(i)).collect();
+        let (m, sd) = mean_std(&v);
+        s.x.push(x.0);
+        s.y.push(m);
+        e.push(sd);
+    }
+    s.with_err(e)
+}
+
 /// (a) time against balance_alpha / balance_beta, one series per weight model.
-fn alpha_beta(fig_dir: &Path, r: &Runs, out: &mut Figures) {
-    let Some(xcol) = ["balance_alpha", "balance_beta"]
+fn alpha_beta(r: &Runs, out: &mut Out) {
+    let Some(xcol) = [c::BALANCE_ALPHA, c::BALANCE_BETA]
         .into_iter()
-        .find(|c| r.varies(c))
+        .find(|col| r.varies(col))
     else {
         return;
     };
     let xs = r.num(xcol);
-    let weight = r.text("balance_weight");
-    let scheme = r.text("balance_scheme");
+    let weight = r.text(c::BALANCE_WEIGHT);
+    let scheme = r.text(c::BALANCE_SCHEME);
     let skip_none = scheme.iter().any(|s| s != "none" && s != "–");
-    let part_col = r.partitioner_col().filter(|c| r.varies(c));
-    let part = part_col.map(|c| r.text(c));
+    let part = r
+        .partitioner_col()
+        .filter(|col| r.varies(col))
+        .map(|col| r.text(col));
     for case in r.cases() {
         let rows: Vec<usize> = (0..r.n)
             .filter(|&i| r.case[i] == case && xs[i].is_some() && r.time[i].is_some())
@@ -312,69 +276,38 @@ fn alpha_beta(fig_dir: &Path, r: &Runs, out: &mut Figures) {
         });
         for (p, rows) in panels {
             let log_x = rows.iter().all(|&i| xs[i].unwrap() > 0.0);
-            let mut series = Vec::new();
-            let mut weights: Vec<String> = sorted_distinct(rows.iter().map(|&i| &weight[i]));
-            weights.dedup();
-            for w in &weights {
-                let by_x = group(rows.iter().copied().filter(|&i| &weight[i] == w), |i| {
-                    ordered(xs[i].unwrap())
-                });
-                let mut s = Series::new(
-                    if w == "–" {
-                        "all runs".to_string()
-                    } else {
-                        format!("weight {w}")
-                    },
-                    Vec::new(),
-                    Vec::new(),
-                );
-                let mut e = Vec::new();
-                for (x, rows) in by_x {
-                    let t: Vec<f64> = rows.iter().filter_map(|&i| r.time[i]).collect();
-                    let (m, sd) = mean_std(&t);
-                    s.x.push(x.0);
-                    s.y.push(m);
-                    e.push(sd);
-                }
-                series.push(s.with_err(e));
-            }
-            let short = xcol.trim_start_matches("balance_");
-            let suffix = if p.is_empty() {
-                String::new()
-            } else {
-                format!("_{}", slug(&p))
-            };
+            let series: Vec<Series> = sorted_distinct(rows.iter().map(|&i| &weight[i]))
+                .iter()
+                .map(|w| {
+                    mean_series(
+                        series_label(w, |w| format!("weight {w}")),
+                        rows.iter().copied().filter(|&i| &weight[i] == w),
+                        |i| xs[i].unwrap(),
+                        |i| r.time[i],
+                    )
+                })
+                .collect();
+            let short = xcol.trim_start_matches(c::BALANCE_PREFIX);
+            let suffix = tag(&p, |p| format!("_{}", slug(p)));
             let file = format!("time_vs_{short}_{}{suffix}.png", slug(&case));
-            let part_txt = if p.is_empty() {
-                String::new()
-            } else {
-                format!(", {p}")
-            };
+            let part_txt = tag(&p, |p| format!(", {p}"));
             let title = format!("{case}{part_txt}: time against weight {short}");
             let labels = Labels::new(
                 &title,
                 format!("{xcol} (weight coefficient, –; log scale)"),
                 r.time_label(),
             );
-            let res = plots::line_chart(
-                &path(fig_dir, &file),
-                &labels,
-                &series,
-                LineOptions {
-                    log_x,
-                    ..LineOptions::default()
-                },
+            let caption = format!(
+                "{title}: {} (mean over repeats{}{}, bars: standard deviation), one line per weight model",
+                r.time_col,
+                averaged_over(r, &[xcol, c::BALANCE_WEIGHT, c::BALANCE_PARTITIONER]),
+                if skip_none { ", scheme none left out" } else { "" }
             );
-            out.push(
-                &file,
-                format!(
-                    "{title}: {} (mean over repeats{}{}, bars: standard deviation), one line per weight model",
-                    r.time_col,
-                    averaged_over(r, &[xcol, "balance_weight", "balance_partitioner"]),
-                    if skip_none { ", scheme none left out" } else { "" }
-                ),
-                res,
-            );
+            let opts = LineOptions {
+                log_x,
+                ..LineOptions::default()
+            };
+            out.lines(&file, &labels, &series, &[], opts, caption);
         }
     }
 }
@@ -385,7 +318,7 @@ fn averaged_over(r: &Runs, shown: &[&str]) -> String {
         .varying
         .iter()
         .map(|s| s.as_str())
-        .filter(|c| !shown.contains(c))
+        .filter(|col| !shown.contains(col))
         .collect();
     if rest.is_empty() {
         String::new()
@@ -408,21 +341,18 @@ impl Ord for Ordered {
         self.0.total_cmp(&o.0)
     }
 }
-fn ordered(x: f64) -> Ordered {
-    Ordered(x)
-}
 
 /// (b) balancing time per call against particles and against ranks, per partitioner.
-fn lb_cost(fig_dir: &Path, r: &Runs, events: &DataFrame, out: &mut Figures) {
+fn lb_cost(r: &Runs, events: &DataFrame, out: &mut Out) {
     if events.height() == 0 {
         return;
     }
-    let Some(ids) = text(events, "run_id") else {
+    let Some(ids) = text(events, c::RUN_ID) else {
         return;
     };
-    let parts: Vec<Vec<Option<f64>>> = ["partition_s", "migration_s", "rebuild_s"]
+    let parts: Vec<Vec<Option<f64>>> = c::LB_COST_PARTS
         .iter()
-        .filter_map(|c| num(events, c))
+        .filter_map(|col| num(events, col))
         .collect();
     if parts.is_empty() {
         return;
@@ -431,30 +361,27 @@ fn lb_cost(fig_dir: &Path, r: &Runs, events: &DataFrame, out: &mut Figures) {
     let mut per_run: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (k, id) in ids.iter().enumerate() {
         let Some(id) = id else { continue };
-        let c: f64 = parts.iter().map(|p| p[k].unwrap_or(0.0)).sum();
-        per_run.entry(id.clone()).or_default().push(c);
+        let cost: f64 = parts.iter().map(|p| p[k].unwrap_or(0.0)).sum();
+        per_run.entry(id.clone()).or_default().push(cost);
     }
-    let run_id = r.text("run_id");
+    let run_id = r.text(c::RUN_ID);
     let cost: Vec<Option<f64>> = run_id
         .iter()
         .map(|id| per_run.get(id).map(|v| mean_std(v).0))
         .collect();
-    let part_col = r.partitioner_col();
-    let part = part_col
-        .map(|c| r.text(c))
-        .unwrap_or_else(|| vec!["–".into(); r.n]);
+    let part = r.partitioner();
     for (xcol, short, xlabel, other) in [
         (
-            "particles",
+            c::PARTICLES,
             "particles",
             "particles (count; log scale)",
-            "balance_ranks",
+            c::BALANCE_RANKS,
         ),
         (
-            "balance_ranks",
+            c::BALANCE_RANKS,
             "ranks",
             "ranks (count; log scale)",
-            "particles",
+            c::PARTICLES,
         ),
     ] {
         let xs = r.num(xcol);
@@ -472,7 +399,7 @@ fn lb_cost(fig_dir: &Path, r: &Runs, events: &DataFrame, out: &mut Figures) {
             }
             let mode = counts
                 .iter()
-                .max_by_key(|(_, c)| **c)
+                .max_by_key(|(_, n)| **n)
                 .map(|(k, _)| k.clone())
                 .unwrap_or_default();
             let rows: Vec<usize> = rows
@@ -488,35 +415,28 @@ fn lb_cost(fig_dir: &Path, r: &Runs, events: &DataFrame, out: &mut Figures) {
             if distinct_x.len() < 2 {
                 continue;
             }
-            let mut series = Vec::new();
-            for p in sorted_distinct(rows.iter().map(|&i| &part[i])) {
-                let by_x = group(rows.iter().copied().filter(|&i| part[i] == p), |i| {
-                    ordered(xs[i].unwrap())
-                });
-                let mut s = Series::new(
-                    if p == "–" {
-                        "all runs".to_string()
-                    } else {
-                        p.clone()
-                    },
-                    Vec::new(),
-                    Vec::new(),
-                );
-                let mut e = Vec::new();
-                for (x, rows) in by_x {
-                    let c: Vec<f64> = rows.iter().filter_map(|&i| cost[i]).collect();
-                    let (m, sd) = mean_std(&c);
-                    s.x.push(x.0);
-                    s.y.push(m);
-                    e.push(sd);
-                }
-                series.push(s.with_err(e));
-            }
+            let series: Vec<Series> = sorted_distinct(rows.iter().map(|&i| &part[i]))
+                .iter()
+                .map(|p| {
+                    mean_series(
+                        series_label(p, str::to_string),
+                        rows.iter().copied().filter(|&i| &part[i] == p),
+                        |i| xs[i].unwrap(),
+                        |i| cost[i],
+                    )
+                })
+                .collect();
             let file = format!("lb_cost_vs_{short}_{}.png", slug(&case));
             let held = rows
                 .first()
                 .and_then(|&i| os[i])
-                .map(|v| format!(" ({} = {})", other.trim_start_matches("balance_"), v))
+                .map(|v| {
+                    format!(
+                        " ({} = {})",
+                        other.trim_start_matches(c::BALANCE_PREFIX),
+                        format::number(v, Digits::Exact)
+                    )
+                })
                 .unwrap_or_default();
             let title = format!("{case}: balancing time per call against {short}{held}");
             let labels = Labels::new(
@@ -525,39 +445,28 @@ fn lb_cost(fig_dir: &Path, r: &Runs, events: &DataFrame, out: &mut Figures) {
                 "partition + migration + rebuild per call (s; log scale)",
             );
             let log_x = rows.iter().all(|&i| xs[i].unwrap() > 0.0);
-            let res = plots::line_chart(
-                &path(fig_dir, &file),
-                &labels,
-                &series,
-                LineOptions {
-                    log_x,
-                    log_y: true,
-                    ..LineOptions::default()
-                },
+            let caption = format!(
+                "{title}: mean over each run's rebalances of partition_s + migration_s + rebuild_s, then mean over runs (bars: standard deviation over runs), one line per partitioner"
             );
-            out.push(
-                &file,
-                format!(
-                    "{title}: mean over each run's rebalances of partition_s + migration_s + rebuild_s, then mean over runs (bars: standard deviation over runs), one line per partitioner"
-                ),
-                res,
-            );
+            let opts = LineOptions {
+                log_x,
+                log_y: true,
+                ..LineOptions::default()
+            };
+            out.lines(&file, &labels, &series, &[], opts, caption);
         }
     }
 }
 
 /// (c) scheme frequent: simulation and balancing time against balancing frequency.
-fn frequency_split(fig_dir: &Path, r: &Runs, out: &mut Figures) {
-    if !has(r.df, "lb_time_s") || !has(r.df, "balance_every") {
+fn frequency_split(r: &Runs, out: &mut Out) {
+    if !has(r.df, c::LB_TIME_S) || !has(r.df, c::BALANCE_EVERY) {
         return;
     }
-    let scheme = r.text("balance_scheme");
-    let every = r.num("balance_every");
-    let lb = r.num("lb_time_s");
-    let part_col = r.partitioner_col();
-    let part = part_col
-        .map(|c| r.text(c))
-        .unwrap_or_else(|| vec!["–".into(); r.n]);
+    let scheme = r.text(c::BALANCE_SCHEME);
+    let every = r.num(c::BALANCE_EVERY);
+    let lb = r.num(c::LB_TIME_S);
+    let part = r.partitioner();
     for case in r.cases() {
         let rows: Vec<usize> = (0..r.n)
             .filter(|&i| {
@@ -570,7 +479,7 @@ fn frequency_split(fig_dir: &Path, r: &Runs, out: &mut Figures) {
             .collect();
         let several = sorted_distinct(rows.iter().map(|&i| &part[i])).len() > 1;
         for (p, rows) in group(rows.into_iter(), |i| part[i].clone()) {
-            let by_f = group(rows.iter().copied(), |i| ordered(1.0 / every[i].unwrap()));
+            let by_f = group(rows.iter().copied(), |i| Ordered(1.0 / every[i].unwrap()));
             if by_f.len() < 2 {
                 continue;
             }
@@ -578,7 +487,7 @@ fn frequency_split(fig_dir: &Path, r: &Runs, out: &mut Figures) {
             let mut sim = Vec::new();
             let mut bal = Vec::new();
             for (f, rows) in by_f {
-                cats.push(format!("{} Hz", plots_tick(f.0)));
+                cats.push(format!("{} Hz", format::number(f.0, Digits::Short(4))));
                 let s: Vec<f64> = rows
                     .iter()
                     .map(|&i| r.time[i].unwrap() - lb[i].unwrap())
@@ -588,16 +497,12 @@ fn frequency_split(fig_dir: &Path, r: &Runs, out: &mut Figures) {
                 bal.push(mean_std(&b).0);
             }
             let suffix = if several {
-                format!("_{}", slug(&p))
+                tag(&p, |p| format!("_{}", slug(p)))
             } else {
                 String::new()
             };
             let file = format!("time_split_vs_frequency_{}{suffix}.png", slug(&case));
-            let ptxt = if p == "–" {
-                String::new()
-            } else {
-                format!(", {p}")
-            };
+            let ptxt = tag(&p, |p| format!(", {p}"));
             let title = format!("{case}{ptxt}: scheme frequent, time against balancing frequency");
             let labels = Labels::new(
                 &title,
@@ -611,41 +516,26 @@ fn frequency_split(fig_dir: &Path, r: &Runs, out: &mut Figures) {
                     ..BarSeries::new("balancing (lb_time_s)", bal)
                 },
             ];
-            let res = plots::stacked_bars(&path(fig_dir, &file), &labels, &cats, &layers);
-            out.push(
-                &file,
-                format!(
-                    "{title}: {} split into simulation ({} - lb_time_s) and balancing (lb_time_s, red), means over runs",
-                    r.time_col, r.time_col
-                ),
-                res,
+            let caption = format!(
+                "{title}: {} split into simulation ({} - lb_time_s) and balancing (lb_time_s, red), means over runs",
+                r.time_col, r.time_col
             );
+            out.bars(&file, &labels, &cats, &layers, BarLayout::Stacked, caption);
         }
     }
 }
 
-fn plots_tick(v: f64) -> String {
-    let s = format!("{v:.3}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
-}
-
 /// (d) per-scheme bars of the time for each case, grouped by partitioner.
-fn scheme_bars(fig_dir: &Path, r: &Runs, out: &mut Figures) {
-    if !has(r.df, "balance_scheme") {
-        return;
-    }
+fn scheme_bars(r: &Runs, out: &mut Out) {
     // A figure "per scheme" needs schemes to compare: with one scheme the bars would only
     // average over whatever else the experiment varies (the particle counts of a cost study).
-    if !r.varies("balance_scheme") {
+    if !has(r.df, c::BALANCE_SCHEME) || !r.varies(c::BALANCE_SCHEME) {
         return;
     }
-    let scheme = r.text("balance_scheme");
-    let part = r
-        .partitioner_col()
-        .map(|c| r.text(c))
-        .unwrap_or_else(|| vec!["–".into(); r.n]);
-    let ranks = r.text("balance_ranks");
-    let by_ranks = r.varies("balance_ranks");
+    let scheme = r.text(c::BALANCE_SCHEME);
+    let part = r.partitioner();
+    let ranks = r.text(c::BALANCE_RANKS);
+    let by_ranks = r.varies(c::BALANCE_RANKS);
     for case in r.cases() {
         let rows: Vec<usize> = (0..r.n)
             .filter(|&i| r.case[i] == case && r.time[i].is_some())
@@ -688,27 +578,20 @@ fn scheme_bars(fig_dir: &Path, r: &Runs, out: &mut Figures) {
                     }
                 })
                 .collect();
-            let (suffix, rtxt) = if by_ranks {
-                (format!("_r{}", slug(&rk)), format!(", {rk} ranks"))
-            } else {
-                (String::new(), String::new())
-            };
+            let suffix = tag(&rk, |rk| format!("_r{}", slug(rk)));
+            let rtxt = tag(&rk, |rk| format!(", {rk} ranks"));
             let file = format!("time_by_scheme_{}{suffix}.png", slug(&case));
             let title = format!("{case}{rtxt}: time per partitioner and scheme");
             let labels = Labels::new(&title, "partitioner", r.time_label());
-            let res = plots::grouped_bars(&path(fig_dir, &file), &labels, &parts, &series);
-            out.push(
-                &file,
-                format!(
-                    "{title}: {} mean over repeats{} (bars: standard deviation)",
-                    r.time_col,
-                    averaged_over(
-                        r,
-                        &["balance_scheme", "balance_ranks", "balance_partitioner"]
-                    ),
+            let caption = format!(
+                "{title}: {} mean over repeats{} (bars: standard deviation)",
+                r.time_col,
+                averaged_over(
+                    r,
+                    &[c::BALANCE_SCHEME, c::BALANCE_RANKS, c::BALANCE_PARTITIONER]
                 ),
-                res,
             );
+            out.bars(&file, &labels, &parts, &series, BarLayout::Grouped, caption);
         }
     }
 }
@@ -718,25 +601,43 @@ fn scheme_bars(fig_dir: &Path, r: &Runs, out: &mut Figures) {
 /// the V-blender's Lacey index. Not the packing: its core solid fraction describes a settled
 /// bed and means nothing while the particles still fall.
 const SERIES: [(&str, &str, &str); 3] = [
-    ("silo", "metric_discharged_mass_kg", "discharged mass (kg)"),
+    ("silo", c::METRIC_DISCHARGED_MASS_KG, "discharged mass (kg)"),
     (
         "drum",
-        "metric_repose_angle_deg",
+        c::METRIC_REPOSE_ANGLE_DEG,
         "dynamic angle of repose (deg)",
     ),
     (
         "vblender",
-        "metric_lacey_mixing_index",
+        c::METRIC_LACEY_MIXING_INDEX,
         "Lacey mixing index (-)",
     ),
 ];
 const MAX_SERIES: usize = 8;
 
-fn scene_series(fig_dir: &Path, r: &Runs, steps: &DataFrame, out: &mut Figures) {
-    let (Some(sid), Some(st)) = (text(steps, "run_id"), num(steps, "time")) else {
+/// The run id and time of every row of a steps or lb_events table.
+struct Timeline {
+    run_id: Vec<Option<String>>,
+    time: Vec<Option<f64>>,
+}
+
+/// The table's [`Timeline`] (None without either column).
+fn timeline(df: &DataFrame) -> Option<Timeline> {
+    Some(Timeline {
+        run_id: text(df, c::RUN_ID)?,
+        time: num(df, c::TIME)?,
+    })
+}
+
+fn scene_series(r: &Runs, steps: &DataFrame, out: &mut Out) {
+    let Some(Timeline {
+        run_id: sid,
+        time: st,
+    }) = timeline(steps)
+    else {
         return;
     };
-    let run_id = r.text("run_id");
+    let run_id = r.text(c::RUN_ID);
     for case in r.cases() {
         let Some(&(_, col, ylabel)) = SERIES.iter().find(|s| s.0 == case) else {
             continue;
@@ -761,9 +662,9 @@ fn scene_series(fig_dir: &Path, r: &Runs, steps: &DataFrame, out: &mut Figures) 
             }
             if x.len() >= 2 {
                 let label = match r.varying.first() {
-                    Some(c) => {
+                    Some(p) => {
                         let i = run_id.iter().position(|x| x == *id).unwrap_or(0);
-                        format!("{} ({})", id, r.text(c)[i])
+                        format!("{} ({})", id, r.text(p)[i])
                     }
                     None => id.to_string(),
                 };
@@ -778,89 +679,75 @@ fn scene_series(fig_dir: &Path, r: &Runs, steps: &DataFrame, out: &mut Figures) 
             "{case}: {} against time",
             ylabel.split(" (").next().unwrap_or(col)
         );
-        let res = plots::line_chart(
-            &path(fig_dir, &file),
-            &Labels::new(&title, "simulated time (s)", ylabel),
-            &series,
-            LineOptions {
-                lines: true,
-                markers: false,
-                ..LineOptions::default()
-            },
+        let labels = Labels::new(&title, "simulated time (s)", ylabel);
+        let caption = format!(
+            "{title}: `{col}` of the steps table (sampled every output.every), one line per run (at most {MAX_SERIES})"
         );
-        out.push(
-            &file,
-            format!(
-                "{title}: `{col}` of the steps table (sampled every output.every), one line per run (at most {MAX_SERIES})"
-            ),
-            res,
-        );
+        let opts = LineOptions {
+            lines: true,
+            markers: false,
+            ..LineOptions::default()
+        };
+        out.lines(&file, &labels, &series, &[], opts, caption);
     }
 }
 
 /// (e) imbalance against time, one run per scheme, rebalances marked.
-fn imbalance(
-    fig_dir: &Path,
-    r: &Runs,
-    steps: &DataFrame,
-    events: Option<&DataFrame>,
-    out: &mut Figures,
-) {
+fn imbalance(r: &Runs, steps: &DataFrame, events: Option<&DataFrame>, out: &mut Out) {
     // Imbalance needs ranks to be imbalanced: not for one-rank studies (speed against error),
     // nor without a scheme to name the figure by.
     // (`ranks` is the summary's rank count, `balance_ranks` the parameter.)
-    let ranks = if has(r.df, "ranks") {
-        r.num("ranks")
+    let ranks = if has(r.df, c::RANKS) {
+        r.num(c::RANKS)
     } else {
-        r.num("balance_ranks")
+        r.num(c::BALANCE_RANKS)
     };
     let one_rank =
         ranks.iter().any(|x| x.is_some()) && ranks.iter().all(|x| x.is_none_or(|v| v <= 1.0));
-    if steps.height() == 0 || !has(r.df, "balance_scheme") || one_rank {
+    if steps.height() == 0 || !has(r.df, c::BALANCE_SCHEME) || one_rank {
         return;
     }
-    let (Some(sid), Some(st)) = (text(steps, "run_id"), num(steps, "time")) else {
+    let Some(Timeline {
+        run_id: sid,
+        time: st,
+    }) = timeline(steps)
+    else {
         return;
     };
-    let wi = num(steps, "weight_imbalance");
-    let li = num(steps, "load_imbalance");
+    let wi = num(steps, c::WEIGHT_IMBALANCE);
+    let li = num(steps, c::LOAD_IMBALANCE);
     if wi.is_none() && li.is_none() {
         return;
     }
-    let ev = events.and_then(|e| Some((text(e, "run_id")?, num(e, "time")?)));
-    let run_id = r.text("run_id");
-    let scheme = r.text("balance_scheme");
-    let repeat = r.num("repeat");
+    let ev = events.and_then(timeline);
+    let run_id = r.text(c::RUN_ID);
+    let scheme = r.text(c::BALANCE_SCHEME);
+    let repeat = r.num(c::REPEAT);
     // The other varying parameters, pinned to their first value.
     let pinned: Vec<(String, Vec<String>)> = r
         .varying
         .iter()
-        .filter(|c| c.as_str() != "balance_scheme")
-        .map(|c| (c.clone(), r.text(c)))
+        .filter(|p| p.as_str() != c::BALANCE_SCHEME)
+        .map(|p| (p.clone(), r.text(p)))
         .collect();
     for case in r.cases() {
         let rows: Vec<usize> = (0..r.n).filter(|&i| r.case[i] == case).collect();
         let mut chosen_rows = rows.clone();
         let mut pins = Vec::new();
-        for (c, v) in &pinned {
+        for (p, v) in &pinned {
             let first = sorted_distinct(chosen_rows.iter().map(|&i| &v[i]));
             if let Some(f) = first.first() {
                 chosen_rows.retain(|&i| &v[i] == f);
-                pins.push(format!("{c} = {f}"));
+                pins.push(format!("{p} = {f}"));
             }
         }
         for s in sorted_distinct(rows.iter().map(|&i| &scheme[i])) {
             let pick = |cands: &[usize]| {
-                cands
-                    .iter()
-                    .copied()
-                    .filter(|&i| scheme[i] == s)
-                    .min_by(|&a, &b| {
-                        repeat[a]
-                            .unwrap_or(0.0)
-                            .total_cmp(&repeat[b].unwrap_or(0.0))
-                            .then(run_id[a].cmp(&run_id[b]))
-                    })
+                first_run(
+                    cands.iter().copied().filter(|&i| scheme[i] == s),
+                    &repeat,
+                    &run_id,
+                )
             };
             let (i, pinned_ok) = match pick(&chosen_rows) {
                 Some(i) => (i, true),
@@ -895,45 +782,31 @@ fn imbalance(
             }
             let marks: Vec<f64> = ev
                 .as_ref()
-                .map(|(eid, et)| {
-                    (0..eid.len())
-                        .filter(|&j| eid[j].as_deref() == Some(id.as_str()))
-                        .filter_map(|j| et[j])
+                .map(|e| {
+                    (0..e.run_id.len())
+                        .filter(|&j| e.run_id[j].as_deref() == Some(id.as_str()))
+                        .filter_map(|j| e.time[j])
                         .collect()
                 })
                 .unwrap_or_default();
             let file = format!("imbalance_{}_{}.png", slug(&case), slug(&s));
-            let stxt = if s == "–" {
-                String::new()
-            } else {
-                format!(", scheme {s}")
-            };
+            let stxt = tag(&s, |s| format!(", scheme {s}"));
             let title = format!("{case}{stxt}: imbalance against time");
             let labels = Labels::new(&title, "simulated time (s)", "imbalance (max/mean, –)");
-            let res = plots::time_series(
-                &path(fig_dir, &file),
-                &labels,
-                &series,
-                &marks,
-                "rebalance",
-                LineOptions {
-                    markers: false,
-                    ..LineOptions::default()
-                },
-            );
             let which = if pinned_ok && !pins.is_empty() {
                 format!(" ({})", pins.join(", "))
             } else {
                 String::new()
             };
-            out.push(
-                &file,
-                format!(
-                    "{title}: run {id}{which}; vertical lines: its {} rebalances (lb_events)",
-                    marks.len()
-                ),
-                res,
+            let caption = format!(
+                "{title}: run {id}{which}; vertical lines: its {} rebalances (lb_events)",
+                marks.len()
             );
+            let opts = LineOptions {
+                markers: false,
+                ..LineOptions::default()
+            };
+            out.lines(&file, &labels, &series, &marks, opts, caption);
         }
     }
 }

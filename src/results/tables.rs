@@ -20,6 +20,7 @@
 //! except `metrics`, whose entries become `metric_<name>`. Every file is written under a
 //! temporary name and renamed, so no reader ever sees half a file.
 
+use super::columns as c;
 use crate::util::atomic_write;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
@@ -31,24 +32,24 @@ pub const TABLES: [&str; 3] = ["steps", "lb_events", "runs"];
 /// `balance::LbEvent`'s fields. A run that balanced writes whatever its events serialize to.
 pub fn lb_event_schema() -> Vec<(&'static str, DataType)> {
     vec![
-        ("run_id", DataType::String),
-        ("step", DataType::Int64),
-        ("time", DataType::Float64),
-        ("reason", DataType::String),
-        ("imbalance_before", DataType::Float64),
-        ("imbalance_after", DataType::Float64),
-        ("spread_before", DataType::Float64),
-        ("migrated_particles", DataType::Int64),
-        ("moved_cells", DataType::Int64),
-        ("partition_s", DataType::Float64),
-        ("migration_s", DataType::Float64),
-        ("rebuild_s", DataType::Float64),
-        ("git_commit", DataType::String),
-        ("git_dirty", DataType::Boolean),
-        ("host", DataType::String),
-        ("cpu", DataType::String),
-        ("dembal_version", DataType::String),
-        ("started_utc", DataType::String),
+        (c::RUN_ID, DataType::String),
+        (c::STEP, DataType::Int64),
+        (c::TIME, DataType::Float64),
+        (c::REASON, DataType::String),
+        (c::IMBALANCE_BEFORE, DataType::Float64),
+        (c::IMBALANCE_AFTER, DataType::Float64),
+        (c::SPREAD_BEFORE, DataType::Float64),
+        (c::MIGRATED_PARTICLES, DataType::Int64),
+        (c::MOVED_CELLS, DataType::Int64),
+        (c::PARTITION_S, DataType::Float64),
+        (c::MIGRATION_S, DataType::Float64),
+        (c::REBUILD_S, DataType::Float64),
+        (c::GIT_COMMIT, DataType::String),
+        (c::GIT_DIRTY, DataType::Boolean),
+        (c::HOST, DataType::String),
+        (c::CPU, DataType::String),
+        (c::DEMBAL_VERSION, DataType::String),
+        (c::STARTED_UTC, DataType::String),
     ]
 }
 
@@ -133,7 +134,7 @@ pub fn flatten_json(name: &str, v: &serde_json::Value, out: &mut Vec<(String, Ce
             for (k, x) in m {
                 let sub = match name {
                     "" => k.clone(),
-                    "metrics" => format!("metric_{k}"),
+                    "metrics" => format!("{}{k}", c::METRIC_PREFIX),
                     p => format!("{p}_{k}"),
                 };
                 flatten_json(&sub, x, out);
@@ -434,7 +435,7 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
         let mut df = if frames.is_empty() {
             let fixed: Vec<(&str, DataType)> = match table {
                 "lb_events" => lb_event_schema(),
-                _ => vec![("run_id", DataType::String)],
+                _ => vec![(c::RUN_ID, DataType::String)],
             };
             frame(&[], &fixed)?
         } else {
