@@ -8,7 +8,7 @@ use dembal::cost::CostModel;
 use dembal::sim::{self, SimOptions};
 
 fn bed_scene(sets: &[String]) -> dembal::config::Scene {
-    parse_scene("<bed>", &crate::invariance::bed(""), sets).unwrap_or_else(|e| panic!("{e}"))
+    parse_scene("<bed>", &crate::invariance::bed().toml(), sets).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn sets(v: &[&str]) -> Vec<String> {
