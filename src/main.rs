@@ -180,6 +180,20 @@ fn main() {
     }
 }
 
+/// An experiment file with its `--set`s and `--output`, and its plan of runs.
+fn experiment_plan(
+    path: &Path,
+    set: &[String],
+    output: Option<PathBuf>,
+) -> Result<(dembal::runner::Experiment, dembal::runner::Plan)> {
+    let mut exp = dembal::runner::load(path, set)?;
+    if let Some(o) = output {
+        exp.output = o;
+    }
+    let plan = exp.plan()?;
+    Ok((exp, plan))
+}
+
 fn print_summary(s: &dembal::sim::RunSummary, json: bool) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(s)?);
@@ -373,11 +387,7 @@ fn run(cli: Cli) -> Result<()> {
             output,
             quiet,
         } => {
-            let mut exp = dembal::runner::load(&experiment, &set)?;
-            if let Some(o) = output {
-                exp.output = o;
-            }
-            let plan = exp.plan()?;
+            let (exp, plan) = experiment_plan(&experiment, &set, output)?;
             if dry_run {
                 print!("{}", dembal::runner::listing(&exp, &plan));
                 return Ok(());
@@ -436,11 +446,7 @@ fn run(cli: Cli) -> Result<()> {
             submit,
         } => {
             use dembal::runner::slurm;
-            let mut exp = dembal::runner::load(&experiment, &set)?;
-            if let Some(o) = output {
-                exp.output = o;
-            }
-            let plan = exp.plan()?;
+            let (exp, plan) = experiment_plan(&experiment, &set, output)?;
             let opts = slurm::SlurmOptions {
                 out,
                 partition,

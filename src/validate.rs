@@ -355,16 +355,28 @@ fn rolling_resistance_case(rows: &mut Vec<Row>) {
         "constant",
     );
     // Settle the contact briefly, then measure the mean deceleration over 50 ms.
+    rolling_deceleration(rows, &mut sys, 25_000, mu_r, "constant");
+}
+
+/// Settles a rolling sphere for 2 500 steps, then measures its mean deceleration over
+/// `steps` more against the rolling limit's 5/7 mu_r g (1 %).
+fn rolling_deceleration(
+    rows: &mut Vec<Row>,
+    sys: &mut DemSystem,
+    steps: u32,
+    mu_r: f64,
+    law: &str,
+) {
     for _ in 0..2_500 {
         sys.step().expect("finite");
     }
     let (t0, u0) = (sys.time, sys.particles().vel[0].x);
-    for _ in 0..25_000 {
+    for _ in 0..steps {
         sys.step().expect("finite");
     }
     let a = (u0 - sys.particles().vel[0].x) / (sys.time - t0);
     rows.push(rel(
-        "constant rolling resistance: deceleration (m/s^2)",
+        format!("{law} rolling resistance: deceleration (m/s^2)"),
         5.0 / 7.0 * mu_r * 9.81,
         a,
         1e-2,
@@ -378,20 +390,7 @@ fn epsd_case(rows: &mut Vec<Row>) {
     // 2.5 mu_r g dt / R per half step.
     let (v0, mu_r) = (0.05, 0.1);
     let mut sys = resting([v0, 0.0, 0.0], [0.0, v0 / R, 0.0], 0.5, 0.5, mu_r, "epsd");
-    for _ in 0..2_500 {
-        sys.step().expect("finite");
-    }
-    let (t0, u0) = (sys.time, sys.particles().vel[0].x);
-    for _ in 0..10_000 {
-        sys.step().expect("finite");
-    }
-    let a = (u0 - sys.particles().vel[0].x) / (sys.time - t0);
-    rows.push(rel(
-        "EPSD rolling resistance: deceleration (m/s^2)",
-        5.0 / 7.0 * mu_r * 9.81,
-        a,
-        1e-2,
-    ));
+    rolling_deceleration(rows, &mut sys, 10_000, mu_r, "EPSD");
     // Stops after v0 / a = 71 ms; run to 150 ms and look at the spin left.
     while sys.time < 0.15 {
         sys.step().expect("finite");

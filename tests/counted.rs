@@ -23,6 +23,28 @@ fn quiet() -> SimOptions {
     }
 }
 
+/// Records the bed on one rank into `dir`/bed.trace in intervals of `every` seconds; the
+/// trace read back, and the run.
+fn record(
+    dir: &std::path::Path,
+    extra: &[&str],
+    every: f64,
+) -> (dembal::trace::Trace, sim::SimOutcome) {
+    let path = dir.join("bed.trace");
+    let mut s = sets(&["balance.ranks=1"]);
+    s.extend(sets(extra));
+    let out = sim::run(
+        &bed_scene(&s),
+        &SimOptions {
+            trace: Some(path.clone()),
+            trace_every: Some(every),
+            ..quiet()
+        },
+    )
+    .expect("recording run");
+    (dembal::trace::file::read(&path).expect("trace"), out)
+}
+
 #[test]
 fn counted_time_is_the_same_bit_for_bit_on_every_run() {
     let s = sets(&[
@@ -66,18 +88,8 @@ fn the_committed_cost_model_loads_and_prices_work() {
 #[test]
 fn replayed_configurations_match_their_live_runs() {
     let dir = tempfile::tempdir().unwrap();
-    let trace = dir.path().join("bed.trace");
-    let rec = sim::run(
-        &bed_scene(&sets(&["balance.ranks=1", "balance.scheme=\"none\""])),
-        &SimOptions {
-            trace: Some(trace.clone()),
-            trace_every: Some(0.0005),
-            ..quiet()
-        },
-    )
-    .expect("recording run");
+    let (t, rec) = record(dir.path(), &["balance.scheme=\"none\""], 0.0005);
     assert!(rec.trace.is_some_and(|(bytes, n)| bytes > 0 && n == 40));
-    let t = dembal::trace::file::read(&trace).expect("trace");
     let model = CostModel::default_model();
     let schemes = ["none", "once", "frequent", "dynamic"];
     let mut worst: f64 = 0.0;
@@ -139,17 +151,7 @@ fn replayed_configurations_match_their_live_runs() {
 #[test]
 fn a_replay_refuses_another_trajectory_or_an_unaligned_scheme() {
     let dir = tempfile::tempdir().unwrap();
-    let trace = dir.path().join("bed.trace");
-    sim::run(
-        &bed_scene(&sets(&["balance.ranks=1", "end_time=0.004"])),
-        &SimOptions {
-            trace: Some(trace.clone()),
-            trace_every: Some(0.001),
-            ..quiet()
-        },
-    )
-    .expect("recording run");
-    let t = dembal::trace::file::read(&trace).expect("trace");
+    let (t, _) = record(dir.path(), &["end_time=0.004"], 0.001);
     let e = dembal::replay::scene_of(&t, "bed.trace", &sets(&["dt=2e-5"])).unwrap_err();
     assert!(e.contains("only balance keys"), "{e}");
     let e =

@@ -11,6 +11,9 @@ use std::ops::{AddAssign, Index, IndexMut};
 
 use serde::Serialize;
 
+use crate::util::choice::impl_choice;
+pub use crate::util::Choice;
+
 /// A counted feature of one rank over an interval of steps; each is a sum over the interval's
 /// steps (so `owned` is particle-steps, not particles).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -52,36 +55,32 @@ impl Feature {
         Feature::Bytes,
         Feature::Migrants,
     ];
-    /// The names of `ALL`, in order (the cost file's keys).
-    pub const NAMES: [&'static str; Feature::COUNT] = [
-        "steps",
-        "owned",
-        "ghosts",
-        "pair_checks",
-        "contacts",
-        "wall_contacts",
-        "binned",
-        "listed",
-        "bytes",
-        "migrants",
-    ];
-
-    pub fn name(self) -> &'static str {
-        Self::NAMES[self.index()]
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::NAMES
-            .iter()
-            .position(|&n| n == s)
-            .map(|i| Self::ALL[i])
-    }
-
     /// Position in `ALL` (and in `Counts`).
     pub fn index(self) -> usize {
         self as usize
     }
 }
+
+// The names are the cost file's keys, in the order of `ALL`.
+impl_choice!(Feature, "feature", {
+    Steps => "steps",
+    Owned => "owned",
+    Ghosts => "ghosts",
+    PairChecks => "pair_checks",
+    Contacts => "contacts",
+    WallContacts => "wall_contacts",
+    Binned => "binned",
+    Listed => "listed",
+    Bytes => "bytes",
+    Migrants => "migrants",
+});
+
+impl_choice!(Stage, "stage", {
+    Integrate => "integrate",
+    Forces => "forces",
+    Neighbour => "neighbour",
+    Exchange => "exchange",
+});
 
 impl Serialize for Feature {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
@@ -117,20 +116,6 @@ impl Stage {
         Stage::Neighbour,
         Stage::Exchange,
     ];
-    pub const NAMES: [&'static str; Stage::COUNT] =
-        ["integrate", "forces", "neighbour", "exchange"];
-
-    pub fn name(self) -> &'static str {
-        Self::NAMES[self.index()]
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::NAMES
-            .iter()
-            .position(|&n| n == s)
-            .map(|i| Self::ALL[i])
-    }
-
     pub fn index(self) -> usize {
         self as usize
     }

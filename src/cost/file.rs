@@ -21,6 +21,7 @@
 //! Coefficients are written in Rust's shortest round-trip form, so save then load gives the
 //! same model bit for bit.
 
+use crate::util::Choice;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;

@@ -10,6 +10,7 @@
 //! errors, and an unweighted fit would let the largest ranks decide every coefficient (the step
 //! constant would be whatever the big ranks' rounding leaves over).
 
+use crate::util::Choice;
 use std::collections::BTreeMap;
 use std::fmt;
 

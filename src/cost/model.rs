@@ -2,6 +2,7 @@
 //! feature the stage allows, and the balancing model (partitioner calls, migration, rebuilds).
 //! Pure arithmetic on counts: the same counts give the same seconds on every run.
 
+use crate::util::Choice;
 use std::collections::BTreeMap;
 use std::ops::{Index, IndexMut};
 

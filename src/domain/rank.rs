@@ -155,15 +155,22 @@ impl Rank {
         }
     }
 
-    /// Writes the received kinematics into the ghost slots.
-    pub(super) fn unpack_kinematics(&mut self) {
+    /// The inbox, which must hold one message from each of `peers` peers (`what` names
+    /// the messages if not: a broken exchange, never the input's fault).
+    fn take_inbox(&mut self, peers: usize, what: &str) -> Vec<Envelope> {
         let inbox = std::mem::take(&mut self.inbox);
         assert_eq!(
             inbox.len(),
-            self.ghost_recv.len(),
-            "rank {}: ghost update from an unexpected set of peers",
+            peers,
+            "rank {}: {what} from an unexpected set of peers",
             self.id
         );
+        inbox
+    }
+
+    /// Writes the received kinematics into the ghost slots.
+    pub(super) fn unpack_kinematics(&mut self) {
+        let inbox = self.take_inbox(self.ghost_recv.len(), "ghost update");
         let p = &mut self.store.p;
         for (env, (peer, slots)) in inbox.iter().zip(&self.ghost_recv) {
             assert_eq!(
@@ -351,13 +358,7 @@ impl Rank {
         if self.inbox.is_empty() {
             return;
         }
-        let inbox = std::mem::take(&mut self.inbox);
-        assert_eq!(
-            inbox.len(),
-            self.ghost_send.len(),
-            "rank {}: ghost requests from an unexpected set of peers",
-            self.id
-        );
+        let inbox = self.take_inbox(self.ghost_send.len(), "ghost requests");
         for (env, (peer, slots)) in inbox.iter().zip(&mut self.ghost_send) {
             assert_eq!(
                 env.peer, *peer,

@@ -11,6 +11,30 @@ use crate::dem::contact::History;
 use crate::dem::neighbour::ParticleHistory;
 use crate::dem::{ParticleState, V3};
 
+/// `fn T(&mut self, v: T)` for each type: appends `v` little-endian.
+macro_rules! le_writers {
+    ($($t:ident),+) => {
+        $(
+            #[inline]
+            pub fn $t(&mut self, v: $t) {
+                self.buf.extend_from_slice(&v.to_le_bytes());
+            }
+        )+
+    };
+}
+
+/// `fn T(&mut self) -> T` for each type: the next little-endian value of that type.
+macro_rules! le_readers {
+    ($($t:ident),+) => {
+        $(
+            #[inline]
+            pub fn $t(&mut self) -> $t {
+                $t::from_le_bytes(self.take())
+            }
+        )+
+    };
+}
+
 /// Appends fields to a byte buffer.
 #[derive(Default)]
 pub struct Writer {
@@ -27,22 +51,7 @@ impl Writer {
     pub fn set_count(&mut self, n: u32) {
         self.buf[..4].copy_from_slice(&n.to_le_bytes());
     }
-    #[inline]
-    pub fn u16(&mut self, v: u16) {
-        self.buf.extend_from_slice(&v.to_le_bytes());
-    }
-    #[inline]
-    pub fn u32(&mut self, v: u32) {
-        self.buf.extend_from_slice(&v.to_le_bytes());
-    }
-    #[inline]
-    pub fn u64(&mut self, v: u64) {
-        self.buf.extend_from_slice(&v.to_le_bytes());
-    }
-    #[inline]
-    pub fn f64(&mut self, v: f64) {
-        self.buf.extend_from_slice(&v.to_le_bytes());
-    }
+    le_writers!(u16, u32, u64, f64);
     #[inline]
     pub fn v3(&mut self, v: &V3) {
         self.f64(v.x);
@@ -96,22 +105,7 @@ impl<'a> Reader<'a> {
         self.at += N;
         s.try_into().expect("slice of N bytes")
     }
-    #[inline]
-    pub fn u16(&mut self) -> u16 {
-        u16::from_le_bytes(self.take())
-    }
-    #[inline]
-    pub fn u32(&mut self) -> u32 {
-        u32::from_le_bytes(self.take())
-    }
-    #[inline]
-    pub fn u64(&mut self) -> u64 {
-        u64::from_le_bytes(self.take())
-    }
-    #[inline]
-    pub fn f64(&mut self) -> f64 {
-        f64::from_le_bytes(self.take())
-    }
+    le_readers!(u16, u32, u64, f64);
     #[inline]
     pub fn v3(&mut self) -> V3 {
         let x = self.f64();

@@ -616,25 +616,15 @@ const SERIES: [(&str, &str, &str); 3] = [
 const MAX_SERIES: usize = 8;
 
 /// The run id and time of every row of a steps or lb_events table.
-struct Timeline {
-    run_id: Vec<Option<String>>,
-    time: Vec<Option<f64>>,
-}
+type Timeline = (Vec<Option<String>>, Vec<Option<f64>>);
 
 /// The table's [`Timeline`] (None without either column).
 fn timeline(df: &DataFrame) -> Option<Timeline> {
-    Some(Timeline {
-        run_id: text(df, c::RUN_ID)?,
-        time: num(df, c::TIME)?,
-    })
+    Some((text(df, c::RUN_ID)?, num(df, c::TIME)?))
 }
 
 fn scene_series(r: &Runs, steps: &DataFrame, out: &mut Out) {
-    let Some(Timeline {
-        run_id: sid,
-        time: st,
-    }) = timeline(steps)
-    else {
+    let Some((sid, st)) = timeline(steps) else {
         return;
     };
     let run_id = r.text(c::RUN_ID);
@@ -707,11 +697,7 @@ fn imbalance(r: &Runs, steps: &DataFrame, events: Option<&DataFrame>, out: &mut 
     if steps.height() == 0 || !has(r.df, c::BALANCE_SCHEME) || one_rank {
         return;
     }
-    let Some(Timeline {
-        run_id: sid,
-        time: st,
-    }) = timeline(steps)
-    else {
+    let Some((sid, st)) = timeline(steps) else {
         return;
     };
     let wi = num(steps, c::WEIGHT_IMBALANCE);
@@ -782,10 +768,10 @@ fn imbalance(r: &Runs, steps: &DataFrame, events: Option<&DataFrame>, out: &mut 
             }
             let marks: Vec<f64> = ev
                 .as_ref()
-                .map(|e| {
-                    (0..e.run_id.len())
-                        .filter(|&j| e.run_id[j].as_deref() == Some(id.as_str()))
-                        .filter_map(|j| e.time[j])
+                .map(|(run_ids, times)| {
+                    (0..run_ids.len())
+                        .filter(|&j| run_ids[j].as_deref() == Some(id.as_str()))
+                        .filter_map(|j| times[j])
                         .collect()
                 })
                 .unwrap_or_default();

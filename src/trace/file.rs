@@ -136,6 +136,13 @@ impl Rd<'_> {
         }
         Err(format!("a number longer than 64 bits at byte {}", self.at))
     }
+    fn varints<const N: usize>(&mut self) -> Result<[u64; N], String> {
+        let mut v = [0u64; N];
+        for x in &mut v {
+            *x = self.varint()?;
+        }
+        Ok(v)
+    }
     fn u32(&mut self) -> Result<u32, String> {
         let v = self.varint()?;
         u32::try_from(v).map_err(|_| format!("cell index {v} out of range at byte {}", self.at))
@@ -216,19 +223,14 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
             if prev >= n_cells {
                 return Err(format!("cell {prev} outside the {n_cells}-cell grid"));
             }
-            let mut v = [0u64; 4];
-            for x in &mut v {
-                *x = r.varint()?;
-            }
-            iv.cells.insert(
-                prev as u32,
-                CellSums {
-                    particle_steps: v[0],
-                    wall_contacts: v[1],
-                    binned: v[2],
-                    now: v[3],
-                },
-            );
+            let [particle_steps, wall_contacts, binned, now] = r.varints()?;
+            let sums = CellSums {
+                particle_steps,
+                wall_contacts,
+                binned,
+                now,
+            };
+            iv.cells.insert(prev as u32, sums);
         }
         let mut prev = 0u64;
         for _ in 0..r.varint()? {
@@ -237,18 +239,13 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
             if b >= n_cells {
                 return Err(format!("cell {b} outside the {n_cells}-cell grid"));
             }
-            let mut v = [0u64; 3];
-            for x in &mut v {
-                *x = r.varint()?;
-            }
-            iv.pairs.insert(
-                (prev as u32, b as u32),
-                PairSums {
-                    slot_steps: v[0],
-                    contacts: v[1],
-                    listed: v[2],
-                },
-            );
+            let [slot_steps, contacts, listed] = r.varints()?;
+            let sums = PairSums {
+                slot_steps,
+                contacts,
+                listed,
+            };
+            iv.pairs.insert((prev as u32, b as u32), sums);
         }
         let mut prev = 0u64;
         for _ in 0..r.varint()? {
