@@ -61,6 +61,10 @@ pub enum Scheme {
     Once { at: f64 },
     Frequent { every: f64 },
     Dynamic { every: f64, threshold: f64 },
+    /// Rebalance when the time lost to imbalance since the last rebalance exceeds the
+    /// predicted cost of a rebalance (Menon et al. 2012, "Automated load balancing
+    /// invocation"), checked every `every` seconds.
+    CostAware { every: f64 },
 }
 
 impl Scheme {
@@ -71,6 +75,7 @@ impl Scheme {
             Scheme::Once { .. } => SchemeKind::Once,
             Scheme::Frequent { .. } => SchemeKind::Frequent,
             Scheme::Dynamic { .. } => SchemeKind::Dynamic,
+            Scheme::CostAware { .. } => SchemeKind::CostAware,
         }
     }
     pub fn name(&self) -> &'static str {
@@ -85,6 +90,7 @@ pub enum SchemeKind {
     Once,
     Frequent,
     Dynamic,
+    CostAware,
 }
 
 impl_choice!(SchemeKind, "scheme", {
@@ -92,7 +98,18 @@ impl_choice!(SchemeKind, "scheme", {
     Once => "once",
     Frequent => "frequent",
     Dynamic => "dynamic",
+    CostAware => "cost-aware",
 });
+
+/// What the cost-aware scheme weighs at a check, in modelled seconds (the counted time's
+/// cost model): the time lost to imbalance since the last rebalance (sum over steps of the
+/// slowest minus the mean rank) against the predicted cost of rebalancing now. The other
+/// schemes ignore it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Costs {
+    pub lost_s: f64,
+    pub rebalance_s: f64,
+}
 
 /// Why the weights are looked at this step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -125,6 +142,16 @@ pub fn imbalance(loads: &[f64]) -> f64 {
         max / mean
     } else {
         1.0
+    }
+}
+
+/// The work a rebalance is predicted to cost, as (the most particles one rank sends or
+/// adopts, the most particles one rank rebuilds): the last rebalance's figures, or before the
+/// first one a rank's worth of particles (`per_rank`) for each. The cost model prices them.
+pub fn predicted_rebalance(last: Option<&LbEvent>, per_rank: f64) -> (f64, f64) {
+    match last {
+        Some(e) => (e.migrants_max as f64, e.rebuilt_max as f64),
+        None => (per_rank, per_rank),
     }
 }
 
@@ -230,7 +257,9 @@ impl Balancer {
         let (at_step, every_steps) = match scheme {
             Scheme::None => (u64::MAX, u64::MAX),
             Scheme::Once { at } => (steps(at), u64::MAX),
-            Scheme::Frequent { every } | Scheme::Dynamic { every, .. } => (u64::MAX, steps(every)),
+            Scheme::Frequent { every }
+            | Scheme::Dynamic { every, .. }
+            | Scheme::CostAware { every } => (u64::MAX, steps(every)),
         };
         Ok(Balancer {
             scheme,
@@ -256,16 +285,22 @@ impl Balancer {
             Scheme::Frequent { .. } => step
                 .is_multiple_of(self.every_steps)
                 .then_some(Due::Balance("frequent")),
-            Scheme::Dynamic { .. } => step.is_multiple_of(self.every_steps).then_some(Due::Check),
+            Scheme::Dynamic { .. } | Scheme::CostAware { .. } => {
+                step.is_multiple_of(self.every_steps).then_some(Due::Check)
+            }
         }
     }
 
-    /// Whether a `due` answer turns into a rebalance, given the current per-rank loads.
-    pub fn decide(&self, due: Due, loads: &[f64]) -> Option<&'static str> {
+    /// Whether a `due` answer turns into a rebalance, given the current per-rank loads
+    /// and (for the cost-aware scheme) the costs.
+    pub fn decide(&self, due: Due, loads: &[f64], costs: Costs) -> Option<&'static str> {
         match (due, self.scheme) {
             (Due::Balance(r), _) => Some(r),
             (Due::Check, Scheme::Dynamic { threshold, .. }) => {
                 dynamic_criterion(loads, threshold).then_some("dynamic")
+            }
+            (Due::Check, Scheme::CostAware { .. }) => {
+                (costs.lost_s > costs.rebalance_s).then_some("cost-aware")
             }
             (Due::Check, _) => None,
         }
@@ -273,7 +308,8 @@ impl Balancer {
 
     /// The balancing decision of `step`, whole: whether the scheme is due, whether the
     /// per-rank loads under `owner` (the current assignment) call for a rebalance, and if so
-    /// the new assignment and its event. `counts` are the particles per cell now. The event's
+    /// the new assignment and its event. `counts` are the particles per cell now, `costs` what
+    /// the cost-aware scheme weighs. The event's
     /// `partition_s` is the wall time of this call (weights, loads, partitioner); migration
     /// and rebuild are the caller's to fill in once the ranks have done them.
     pub fn rebalance(
@@ -282,6 +318,7 @@ impl Balancer {
         time: f64,
         counts: &[u32],
         owner: &[u32],
+        costs: Costs,
     ) -> Result<Option<Rebalance>, PartitionError> {
         let Some(due) = self.due(step) else {
             return Ok(None);
@@ -289,7 +326,7 @@ impl Balancer {
         let t0 = std::time::Instant::now();
         let weights = self.weights.cells(counts);
         let loads = rank_loads(owner, &weights, self.ranks);
-        let Some(reason) = self.decide(due, &loads) else {
+        let Some(reason) = self.decide(due, &loads, costs) else {
             return Ok(None);
         };
         let (new_owner, _info) = self.partition(&weights, Some(owner))?;

@@ -38,10 +38,15 @@ pub enum Feature {
     Bytes,
     /// Particles packed or unpacked as migrants.
     Migrants,
+    /// Wall candidates of owned particles tested (touching or not), summed over steps: a
+    /// curved or composite wall costs its distance computation whether or not it touches.
+    WallChecks,
+    /// Messages sent plus received (each has a fixed cost whatever its size).
+    Messages,
 }
 
 impl Feature {
-    pub const COUNT: usize = 10;
+    pub const COUNT: usize = 12;
     /// Every feature, in the order of `Counts` and of the cost file.
     pub const ALL: [Feature; Feature::COUNT] = [
         Feature::Steps,
@@ -54,6 +59,8 @@ impl Feature {
         Feature::Listed,
         Feature::Bytes,
         Feature::Migrants,
+        Feature::WallChecks,
+        Feature::Messages,
     ];
     /// Position in `ALL` (and in `Counts`).
     pub fn index(self) -> usize {
@@ -73,6 +80,8 @@ impl_choice!(Feature, "feature", {
     Listed => "listed",
     Bytes => "bytes",
     Migrants => "migrants",
+    WallChecks => "wall_checks",
+    Messages => "messages",
 });
 
 impl_choice!(Stage, "stage", {
@@ -127,11 +136,11 @@ impl Stage {
         use Feature::*;
         match self {
             Stage::Integrate => &[Steps, Owned],
-            Stage::Forces => &[Steps, Owned, PairChecks, Contacts, WallContacts],
+            Stage::Forces => &[Steps, Owned, PairChecks, Contacts, WallContacts, WallChecks],
             Stage::Neighbour => &[Steps, Binned, Listed],
             // Bytes are counted but left out: a replayed partition knows its ghosts and
             // migrants, not which ghosts the lists will ask to be refreshed.
-            Stage::Exchange => &[Steps, Ghosts, Migrants],
+            Stage::Exchange => &[Steps, Ghosts, Migrants, Messages],
         }
     }
 

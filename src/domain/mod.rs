@@ -546,12 +546,14 @@ impl<T: Transport> Domain<T> {
             .iter_mut()
             .map(|r| {
                 r.work.bytes += r.outbox.iter().map(|e| e.bytes.len() as u64).sum::<u64>();
+                r.work.messages += r.outbox.len() as u64;
                 std::mem::take(&mut r.outbox)
             })
             .collect();
         let inbox = self.transport.exchange(out);
         for (r, i) in self.ranks.iter_mut().zip(inbox) {
             r.work.bytes += i.iter().map(|e| e.bytes.len() as u64).sum::<u64>();
+            r.work.messages += i.len() as u64;
             r.inbox = i;
         }
     }
@@ -644,6 +646,8 @@ impl<T: Transport> Domain<T> {
             r.work.pair_checks = r.forces.pairs_checked;
             r.work.contacts = r.forces.contacts;
             r.work.wall_contacts = r.forces.wall_contacts;
+            let walls = &r.store.contacts.wall_start;
+            r.work.wall_checks = walls.get(r.store.p.n_owned).map_or(0, |&w| w as u64);
             r.work.cells = decomp.cells_per_rank[r.id as usize];
         });
         if built {

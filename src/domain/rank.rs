@@ -54,6 +54,10 @@ pub struct RankWork {
     pub contacts: u64,
     /// Wall contacts computed (touching particle-wall pairs).
     pub wall_contacts: u64,
+    /// Wall candidates of owned particles tested by the force loop.
+    pub wall_checks: u64,
+    /// Messages this rank sent plus received in this step's exchanges.
+    pub messages: u64,
     /// Background cells this rank owns.
     pub cells: usize,
     /// Particles (owned and ghosts) binned by this step's neighbour build (0 without one).
@@ -448,6 +452,8 @@ pub struct RankTrace {
     cell_particles: Vec<u64>,
     /// Wall contacts per local cell since the last flush.
     cell_walls: Vec<u64>,
+    /// Wall candidates per local cell at the last build.
+    cell_wall_checks: Vec<u64>,
     /// Cell pair of each local bucket, and its listed slots.
     buckets: Vec<(u32, u32)>,
     bucket_slots: Vec<u64>,
@@ -472,6 +478,7 @@ impl Rank {
                 let e = iv.cells.entry(c).or_default();
                 e.particle_steps += t.cell_particles[k] * t.steps;
                 e.wall_contacts += t.cell_walls[k];
+                e.wall_checks += t.cell_wall_checks[k] * t.steps;
             }
             for (k, &key) in t.buckets.iter().enumerate() {
                 let e = iv.pairs.entry(key).or_default();
@@ -506,8 +513,12 @@ impl Rank {
             t.cell_particles[k as usize] += 1;
         }
         t.cell_walls = vec![0; cells.len()];
-        t.cells = cells;
         let c = &self.store.contacts;
+        t.cell_wall_checks = vec![0; cells.len()];
+        for (i, &k) in t.pcell.iter().enumerate() {
+            t.cell_wall_checks[k as usize] += (c.wall_start[i + 1] - c.wall_start[i]) as u64;
+        }
+        t.cells = cells;
         let keys: Vec<Option<(u32, u32)>> = c
             .pairs
             .iter()

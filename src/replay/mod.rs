@@ -21,7 +21,7 @@
 //! step: on packing-quick, 20 configurations at 8 to 64 ranks replay within 0.25 % of their
 //! live counted times.
 
-use crate::balance::{imbalance, Balancer, LbEvent};
+use crate::balance::{imbalance, Balancer, Costs, LbEvent};
 use crate::config::scene::Balance;
 use crate::cost::{CostModel, Counts, Feature, Stage};
 use crate::dem::neighbour::CellGrid;
@@ -73,7 +73,7 @@ pub fn trace_grid(trace: &Trace) -> CellGrid {
 }
 
 /// One rank's counted work of `iv` under `decomp`, for every rank.
-fn rank_counts(iv: &Interval, decomp: &Decomposition) -> Vec<Counts> {
+fn rank_counts(iv: &Interval, decomp: &Decomposition, peers: &[usize]) -> Vec<Counts> {
     let ranks = decomp.ranks;
     let mut out = vec![Counts::zero(); ranks];
     for c in &mut out {
@@ -84,6 +84,7 @@ fn rank_counts(iv: &Interval, decomp: &Decomposition) -> Vec<Counts> {
         let o = &mut out[r];
         o[Feature::Owned] += s.particle_steps as f64;
         o[Feature::WallContacts] += s.wall_contacts as f64;
+        o[Feature::WallChecks] += s.wall_checks as f64;
         o[Feature::Binned] += s.binned as f64;
         for &g in decomp.halo(cell as usize) {
             let o = &mut out[g as usize];
@@ -101,6 +102,10 @@ fn rank_counts(iv: &Interval, decomp: &Decomposition) -> Vec<Counts> {
             o[Feature::Listed] += s.listed as f64;
         }
     }
+    // Every step a rank refreshes ghost kinematics with each of its peers, both ways.
+    for (r, &p) in peers.iter().enumerate() {
+        out[r][Feature::Messages] += 2.0 * p as f64 * iv.steps() as f64;
+    }
     for (&(from, to), &n) in &iv.moves {
         let (rf, rt) = (
             decomp.owner[from as usize] as usize,
@@ -112,6 +117,16 @@ fn rank_counts(iv: &Interval, decomp: &Decomposition) -> Vec<Counts> {
         }
     }
     out
+}
+
+/// Each rank's peers: the ranks that hold one of its cells as a ghost cell (the relation is
+/// symmetric: they own a cell next to one of its own).
+fn peer_counts(decomp: &Decomposition) -> Vec<usize> {
+    let mut peers: Vec<std::collections::BTreeSet<u32>> = vec![Default::default(); decomp.ranks];
+    for (c, &r) in decomp.owner.iter().enumerate() {
+        peers[r as usize].extend(decomp.halo(c));
+    }
+    peers.iter().map(|p| p.len()).collect()
 }
 
 /// What a rebalance from `old` to `new` at the end of `iv` moves and rebuilds, per rank:
@@ -178,13 +193,21 @@ pub fn replay(
     }
     let (owner, _) = balancer.initial().map_err(|e| e.to_string())?;
     let mut decomp = Decomposition::new(grid.clone(), balance.ranks, owner);
+    let mut peers = peer_counts(&decomp);
     let n_cells = grid.n_cells();
     let (mut slowest, mut mean, mut imb_max) = (0.0, 0.0, 1.0f64);
     let (mut counted_lb, mut measured_partition, mut migrated) = (0.0, 0.0, 0u64);
     let mut events = Vec::new();
     let b = &model.balance;
+    let event_cost = |migrants: f64, rebuilt: f64| {
+        b.partition_seconds(&balance.partitioner, n_cells as f64, balance.ranks as f64)
+            .unwrap_or(0.0)
+            + b.migration_seconds(migrants)
+            + b.rebuild_seconds(rebuilt)
+    };
+    let mut lost = 0.0;
     for iv in &trace.intervals {
-        let counts = rank_counts(iv, &decomp);
+        let counts = rank_counts(iv, &decomp, &peers);
         let costs: Vec<f64> = counts.iter().map(|c| model.step_cost(c)).collect();
         // The builds are a few steps of the interval with their own slowest rank: the
         // neighbour stage's slowest rank and the other stages' slowest rank are taken
@@ -200,13 +223,24 @@ pub fn replay(
         slowest += max;
         mean += avg;
         imb_max = imb_max.max(imbalance(&costs));
+        lost += max - avg;
         let counts = iv.counts_now(n_cells);
+        let particles: u64 = iv.cells.values().map(|s| s.now).sum();
+        let (m, r) = crate::balance::predicted_rebalance(
+            events.last(),
+            particles as f64 / balance.ranks as f64,
+        );
+        let costs = Costs {
+            lost_s: lost,
+            rebalance_s: event_cost(m, r),
+        };
         let decision = balancer
-            .rebalance(iv.last, iv.time, &counts, &decomp.owner)
+            .rebalance(iv.last, iv.time, &counts, &decomp.owner, costs)
             .map_err(|e| e.to_string())?;
         if let Some(rb) = decision {
             let old = std::mem::take(&mut decomp.owner);
             decomp = Decomposition::new(grid.clone(), balance.ranks, rb.owner);
+            peers = peer_counts(&decomp);
             let (mig, reb, moved) = rebalance_work(iv, &old, &decomp);
             let most = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
             let mut ev = rb.event;
@@ -214,11 +248,8 @@ pub fn replay(
             ev.rebuilt_particles = reb.iter().sum::<f64>() as u64;
             ev.migrants_max = most(&mig) as u64;
             ev.rebuilt_max = most(&reb) as u64;
-            ev.counted_s = b
-                .partition_seconds(&balance.partitioner, n_cells as f64, balance.ranks as f64)
-                .unwrap_or(0.0)
-                + b.migration_seconds(most(&mig))
-                + b.rebuild_seconds(most(&reb));
+            ev.counted_s = event_cost(most(&mig), most(&reb));
+            lost = 0.0;
             counted_lb += ev.counted_s;
             measured_partition += ev.partition_s;
             migrated += moved;

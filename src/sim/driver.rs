@@ -67,7 +67,9 @@ pub fn run_with<T: Transport>(
         }
         Some(_) => {
             let every = opts.trace_every.unwrap_or(match scene.balance.scheme {
-                Scheme::Frequent { every } | Scheme::Dynamic { every, .. } => every,
+                Scheme::Frequent { every }
+                | Scheme::Dynamic { every, .. }
+                | Scheme::CostAware { every } => every,
                 _ => scene.output.every,
             });
             if !(every.is_finite() && every > 0.0) {

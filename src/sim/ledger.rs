@@ -35,6 +35,8 @@ fn counts_of(r: &Rank) -> Counts {
         (Feature::Listed, w.listed as f64),
         (Feature::Bytes, w.bytes as f64),
         (Feature::Migrants, w.migrants as f64),
+        (Feature::WallChecks, w.wall_checks as f64),
+        (Feature::Messages, w.messages as f64),
     ])
 }
 

@@ -6,7 +6,7 @@
 use super::insertion::Inserter;
 use super::ledger::{rank_rows, Ledger};
 use super::{rank_threads, LbEvent, SimError};
-use crate::balance::Balancer;
+use crate::balance::{Balancer, Costs};
 use crate::config::Scene;
 use crate::dem::neighbour::CellGrid;
 use crate::dem::V3;
@@ -113,6 +113,18 @@ impl<'a, T: Transport> Simulation<'a, T> {
         Ok(())
     }
 
+    /// What the cost-aware scheme weighs now: the modelled time lost to imbalance since the
+    /// last rebalance, and the predicted cost of one (see `balance::predicted_rebalance_s`).
+    fn costs(&self) -> Costs {
+        let ranks = self.balancer.ranks;
+        let per_rank = self.dom.n_particles() as f64 / ranks as f64;
+        let (migrants, rebuilt) = crate::balance::predicted_rebalance(self.lb_events.last(), per_rank);
+        Costs {
+            lost_s: self.ledger.counted_lost_s,
+            rebalance_s: self.ledger.counted_event_s(ranks, migrants, rebuilt),
+        }
+    }
+
     /// Modelled parallel time so far: slowest rank per step plus balancing.
     pub fn modelled_s(&self) -> f64 {
         self.ledger.modelled_s()
@@ -129,9 +141,10 @@ impl<'a, T: Transport> Simulation<'a, T> {
         if self.balancer.due(step).is_some() {
             let counts = self.dom.cell_counts();
             let t0 = Instant::now();
+            let costs = self.costs();
             let decision = self
                 .balancer
-                .rebalance(step, self.dom.time, &counts, &self.dom.decomp.owner)
+                .rebalance(step, self.dom.time, &counts, &self.dom.decomp.owner, costs)
                 .map_err(SimError::Partition)?;
             if let Some(rb) = decision {
                 // The new ghost maps (halo of every cell) are part of the serial work.

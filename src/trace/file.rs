@@ -4,7 +4,7 @@
 //! Layout (all integers LEB128 varints unless said; f64 as 8 bytes little-endian):
 //! ```text
 //! "DEMBALTR"  8 bytes magic
-//! version     u32 little-endian (1)
+//! version     u32 little-endian (2)
 //! header      u32 little-endian length, then that many bytes of JSON: scene, scene_doc,
 //!             code_version, dt, every, dims [3], origin [3], cell_size, steps
 //! intervals   repeated until the end marker:
@@ -12,7 +12,7 @@
 //!   time                              f64
 //!   n_builds, then each build step - first
 //!   n_cells, then per cell (ascending): cell - previous cell (the first: cell),
-//!             particle_steps, wall_contacts, binned, now
+//!             particle_steps, wall_contacts, wall_checks, binned, now
 //!   n_pairs, then per pair (ascending by (a, b)): a - previous a, b - a,
 //!             slot_steps, contacts, listed
 //!   n_moves, then per move (ascending by (from, to)): from - previous from,
@@ -27,7 +27,7 @@ use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"DEMBALTR";
 const END: &[u8; 8] = b"DEMBALEN";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 fn varint(out: &mut Vec<u8>, mut v: u64) {
     loop {
@@ -76,7 +76,7 @@ pub fn encode(trace: &Trace) -> Vec<u8> {
         for (&c, s) in &iv.cells {
             varint(&mut out, c as u64 - prev);
             prev = c as u64;
-            for v in [s.particle_steps, s.wall_contacts, s.binned, s.now] {
+            for v in [s.particle_steps, s.wall_contacts, s.wall_checks, s.binned, s.now] {
                 varint(&mut out, v);
             }
         }
@@ -223,10 +223,11 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
             if prev >= n_cells {
                 return Err(format!("cell {prev} outside the {n_cells}-cell grid"));
             }
-            let [particle_steps, wall_contacts, binned, now] = r.varints()?;
+            let [particle_steps, wall_contacts, wall_checks, binned, now] = r.varints()?;
             let sums = CellSums {
                 particle_steps,
                 wall_contacts,
+                wall_checks,
                 binned,
                 now,
             };
@@ -284,6 +285,7 @@ mod tests {
             CellSums {
                 particle_steps: 500,
                 wall_contacts: 7,
+                wall_checks: 40,
                 binned: 15,
                 now: 5,
             },

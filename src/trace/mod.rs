@@ -33,6 +33,8 @@ pub struct CellSums {
     pub particle_steps: u64,
     /// Touching particle-wall contacts of those particles, summed over steps.
     pub wall_contacts: u64,
+    /// Wall candidates of those particles tested (touching or not), summed over steps.
+    pub wall_checks: u64,
     /// Particles of this cell binned at the interval's builds (summed over builds).
     pub binned: u64,
     /// Particles in the cell at the interval's last step (positions of then).
@@ -85,6 +87,7 @@ impl Interval {
             let e = self.cells.entry(c).or_default();
             e.particle_steps += s.particle_steps;
             e.wall_contacts += s.wall_contacts;
+            e.wall_checks += s.wall_checks;
             e.binned += s.binned;
             e.now += s.now;
         }

@@ -134,6 +134,7 @@ fn scheme(c: &Check, raw: &RawBalance) -> Result<Scheme, ConfigError> {
             Scheme::Once { at }
         }
         SchemeKind::Frequent => Scheme::Frequent { every: every()? },
+        SchemeKind::CostAware => Scheme::CostAware { every: every()? },
         SchemeKind::Dynamic => {
             let every = every()?;
             let threshold = raw.threshold.unwrap_or(DEFAULT_THRESHOLD);
