@@ -56,13 +56,17 @@ enum Cmd {
         #[arg(long, value_name = "FILE")]
         trace: Option<PathBuf>,
         /// The trace's interval in simulated seconds (the finest cadence a replayed scheme
-        /// can balance at); default: the scene's balancing interval, else output.every.
+        /// can balance at, and the replay's counting window); default: the counting window.
         #[arg(long = "trace-every", value_name = "SECONDS")]
         trace_every: Option<f64>,
         /// The cost model of the counted times (a file `dembal calibrate` wrote; default:
         /// the committed assets/cost/default.toml).
         #[arg(long = "cost-model", value_name = "FILE")]
         cost_model: Option<PathBuf>,
+        /// Steps per counting window of the counted time (default 100; 1 is every step's
+        /// slowest rank). A trace is recorded at this interval unless --trace-every says.
+        #[arg(long = "count-window", value_name = "STEPS")]
+        count_window: Option<u64>,
     },
     /// Run an experiment matrix: every unfinished run, results under results/<name>/.
     Run {
@@ -352,6 +356,7 @@ fn run(cli: Cli) -> Result<()> {
             trace,
             trace_every,
             cost_model,
+            count_window,
         } => {
             let opts = dembal::sim::SimOptions {
                 quiet,
@@ -362,6 +367,7 @@ fn run(cli: Cli) -> Result<()> {
                 cost_model: cost_model
                     .map(|p| dembal::cost::CostModel::load(&p))
                     .transpose()?,
+                count_window,
                 ..Default::default()
             };
             if transport == TransportKind::Mpi {

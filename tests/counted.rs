@@ -1,5 +1,5 @@
 //! Counted work and trace replay: the counted parallel time is deterministic, and replaying a
-//! recorded trace gives what the live runs give (counted time within 1 %, the same number of
+//! recorded trace gives what the live runs give (counted time within 2 % on this small bed, the same number of
 //! rebalances, migrated particles within 4 % on this small bed) for every partitioner and scheme at several rank
 //! counts; a replay refuses what would be another trajectory.
 
@@ -23,12 +23,12 @@ fn quiet() -> SimOptions {
     }
 }
 
-/// Records the bed on one rank into `dir`/bed.trace in intervals of `every` seconds; the
-/// trace read back, and the run.
+/// Records the bed on one rank into `dir`/bed.trace in intervals of `every` seconds (None:
+/// the counting window); the trace read back, and the run.
 fn record(
     dir: &std::path::Path,
     extra: &[&str],
-    every: f64,
+    every: Option<f64>,
 ) -> (dembal::trace::Trace, sim::SimOutcome) {
     let path = dir.join("bed.trace");
     let mut s = sets(&["balance.ranks=1"]);
@@ -37,7 +37,7 @@ fn record(
         &bed_scene(&s),
         &SimOptions {
             trace: Some(path.clone()),
-            trace_every: Some(every),
+            trace_every: every,
             ..quiet()
         },
     )
@@ -88,10 +88,11 @@ fn the_committed_cost_model_loads_and_prices_work() {
 #[test]
 fn replayed_configurations_match_their_live_runs() {
     let dir = tempfile::tempdir().unwrap();
-    let (t, rec) = record(dir.path(), &["balance.scheme=\"none\""], 0.0005);
-    assert!(rec.trace.is_some_and(|(bytes, n)| bytes > 0 && n == 40));
+    // The trace's interval is the counting window, 100 steps (0.001 s): 20 intervals.
+    let (t, rec) = record(dir.path(), &["balance.scheme=\"none\""], None);
+    assert!(rec.trace.is_some_and(|(bytes, n)| bytes > 0 && n == 20));
     let model = CostModel::default_model();
-    let schemes = ["none", "once", "frequent", "dynamic"];
+    let schemes = ["none", "once", "frequent", "dynamic", "cost-aware"];
     let mut worst: f64 = 0.0;
     let mut worst_migration: f64 = 0.0;
     let mut balanced = 0;
@@ -116,8 +117,12 @@ fn replayed_configurations_match_their_live_runs() {
                 .summary;
             let err = (rep.counted_parallel_s / live.counted_parallel_s - 1.0).abs();
             worst = worst.max(err);
+            // 2 % here, where packing-quick's 3 000 particles replay within 0.25 %: on this
+            // 700-particle bed, rebalanced every 200 steps, the neighbour builds are a large
+            // share and a rebalance shifts the live run's builds against the recorded ones
+            // (replay keeps the recorded schedule: see replay's module doc).
             assert!(
-                err < 0.01,
+                err < 0.02,
                 "{label}: replayed {} against live {} s",
                 rep.counted_parallel_s,
                 live.counted_parallel_s
@@ -142,7 +147,7 @@ fn replayed_configurations_match_their_live_runs() {
     // The comparison covers rebalancing runs, not only static ones.
     assert!(balanced >= 12, "only {balanced} configurations rebalanced");
     println!(
-        "worst of 20 replays: counted time {:.3} %, migrated particles {:.2} %",
+        "worst of 25 replays: counted time {:.3} %, migrated particles {:.2} %",
         100.0 * worst,
         100.0 * worst_migration
     );
@@ -151,7 +156,7 @@ fn replayed_configurations_match_their_live_runs() {
 #[test]
 fn a_replay_refuses_another_trajectory_or_an_unaligned_scheme() {
     let dir = tempfile::tempdir().unwrap();
-    let (t, _) = record(dir.path(), &["end_time=0.004"], 0.001);
+    let (t, _) = record(dir.path(), &["end_time=0.004"], Some(0.001));
     let e = dembal::replay::scene_of(&t, "bed.trace", &sets(&["dt=2e-5"])).unwrap_err();
     assert!(e.contains("only balance keys"), "{e}");
     let e =

@@ -273,7 +273,10 @@ fn dynamic_criterion_on_hand_built_loads() {
     assert_eq!(checks, vec![10, 20, 30, 40]);
     assert_eq!(b.due(10), Some(Due::Check));
     assert_eq!(b.decide(Due::Check, &[1.0, 1.2], Default::default()), None);
-    assert_eq!(b.decide(Due::Check, &[1.0, 2.0], Default::default()), Some("dynamic"));
+    assert_eq!(
+        b.decide(Due::Check, &[1.0, 2.0], Default::default()),
+        Some("dynamic")
+    );
 }
 
 /// Through the whole driver: a threshold no load reaches never rebalances, a zero threshold

@@ -23,11 +23,17 @@ use serde::Serialize;
 pub enum WeightModel {
     Linear,
     Quadratic,
+    /// The cost model applied to the cell's own counted work over the last balancing
+    /// interval (`cost::cell_costs`): what its particles, pairs, contacts and walls cost per
+    /// step. The caller computes these weights; a cell's particle count alone (`cell`) is
+    /// then only the fallback of the pictures and sampled weight figures.
+    Cost,
 }
 
 impl_choice!(WeightModel, "weight model", {
     Linear => "linear",
     Quadratic => "quadratic",
+    Cost => "cost",
 });
 
 /// A weight model with its coefficients.
@@ -45,7 +51,7 @@ impl Weights {
     pub fn cell(&self, n: u32) -> f64 {
         let n = n as f64;
         match self.model {
-            WeightModel::Linear => self.alpha * n + self.beta,
+            WeightModel::Linear | WeightModel::Cost => self.alpha * n + self.beta,
             WeightModel::Quadratic => self.alpha * n * n + self.beta,
         }
     }
@@ -58,13 +64,22 @@ impl Weights {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Scheme {
     None,
-    Once { at: f64 },
-    Frequent { every: f64 },
-    Dynamic { every: f64, threshold: f64 },
+    Once {
+        at: f64,
+    },
+    Frequent {
+        every: f64,
+    },
+    Dynamic {
+        every: f64,
+        threshold: f64,
+    },
     /// Rebalance when the time lost to imbalance since the last rebalance exceeds the
     /// predicted cost of a rebalance (Menon et al. 2012, "Automated load balancing
     /// invocation"), checked every `every` seconds.
-    CostAware { every: f64 },
+    CostAware {
+        every: f64,
+    },
 }
 
 impl Scheme {
@@ -309,7 +324,8 @@ impl Balancer {
     /// The balancing decision of `step`, whole: whether the scheme is due, whether the
     /// per-rank loads under `owner` (the current assignment) call for a rebalance, and if so
     /// the new assignment and its event. `counts` are the particles per cell now, `costs` what
-    /// the cost-aware scheme weighs. The event's
+    /// the cost-aware scheme weighs, `cell_costs` the cells' weights under `weight = "cost"`
+    /// (ignored by the other weight models). The event's
     /// `partition_s` is the wall time of this call (weights, loads, partitioner); migration
     /// and rebuild are the caller's to fill in once the ranks have done them.
     pub fn rebalance(
@@ -319,12 +335,16 @@ impl Balancer {
         counts: &[u32],
         owner: &[u32],
         costs: Costs,
+        cell_costs: Option<&[f64]>,
     ) -> Result<Option<Rebalance>, PartitionError> {
         let Some(due) = self.due(step) else {
             return Ok(None);
         };
         let t0 = std::time::Instant::now();
-        let weights = self.weights.cells(counts);
+        let weights = match (self.weights.model, cell_costs) {
+            (WeightModel::Cost, Some(w)) => w.to_vec(),
+            _ => self.weights.cells(counts),
+        };
         let loads = rank_loads(owner, &weights, self.ranks);
         let Some(reason) = self.decide(due, &loads, costs) else {
             return Ok(None);

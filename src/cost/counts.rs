@@ -41,8 +41,10 @@ pub enum Feature {
     /// Wall candidates of owned particles tested (touching or not), summed over steps: a
     /// curved or composite wall costs its distance computation whether or not it touches.
     WallChecks,
-    /// Messages sent plus received (each has a fixed cost whatever its size).
-    Messages,
+    /// Neighbouring ranks (those holding one of this rank's cells as a ghost cell), summed
+    /// over steps: every step exchanges ghost kinematics with each, and each message has a
+    /// fixed cost whatever its size.
+    Peers,
 }
 
 impl Feature {
@@ -60,7 +62,7 @@ impl Feature {
         Feature::Bytes,
         Feature::Migrants,
         Feature::WallChecks,
-        Feature::Messages,
+        Feature::Peers,
     ];
     /// Position in `ALL` (and in `Counts`).
     pub fn index(self) -> usize {
@@ -81,7 +83,7 @@ impl_choice!(Feature, "feature", {
     Bytes => "bytes",
     Migrants => "migrants",
     WallChecks => "wall_checks",
-    Messages => "messages",
+    Peers => "peers",
 });
 
 impl_choice!(Stage, "stage", {
@@ -140,7 +142,7 @@ impl Stage {
             Stage::Neighbour => &[Steps, Binned, Listed],
             // Bytes are counted but left out: a replayed partition knows its ghosts and
             // migrants, not which ghosts the lists will ask to be refreshed.
-            Stage::Exchange => &[Steps, Ghosts, Migrants, Messages],
+            Stage::Exchange => &[Steps, Ghosts, Migrants, Peers],
         }
     }
 
@@ -244,6 +246,7 @@ pub struct CellCounts {
     pub contacts: f64,
     pub pair_checks: f64,
     pub wall_contacts: f64,
+    pub wall_checks: f64,
 }
 
 impl CellCounts {
@@ -255,6 +258,7 @@ impl CellCounts {
             (Feature::PairChecks, self.pair_checks),
             (Feature::Contacts, self.contacts),
             (Feature::WallContacts, self.wall_contacts),
+            (Feature::WallChecks, self.wall_checks),
         ])
     }
 }

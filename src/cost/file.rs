@@ -253,6 +253,19 @@ fn key(s: &str) -> String {
     q
 }
 
+/// The cost file committed for this project's machine (`assets/cost/default.toml`, written
+/// by `dembal calibrate`): the model a run uses unless told otherwise. A user on another
+/// machine runs `dembal calibrate` there and passes its file with `--cost-model`.
+pub const DEFAULT_FILE: &str = "assets/cost/default.toml";
+
+impl CostModel {
+    /// The committed default model (see `DEFAULT_FILE`), compiled in.
+    pub fn default_model() -> CostModel {
+        CostModel::parse(DEFAULT_FILE, include_str!("../../assets/cost/default.toml"))
+            .expect("the committed cost file is valid (a test reads it)")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -396,18 +409,5 @@ mod tests {
         let e =
             error(&MINIMAL.replace("[stages.exchange]\n", "[stages.exchange]\nbytes = \"x\"\n"));
         assert_eq!(e.key, "stages.exchange.bytes");
-    }
-}
-
-/// The cost file committed for this project's machine (`assets/cost/default.toml`, written
-/// by `dembal calibrate`): the model a run uses unless told otherwise. A user on another
-/// machine runs `dembal calibrate` there and passes its file with `--cost-model`.
-pub const DEFAULT_FILE: &str = "assets/cost/default.toml";
-
-impl CostModel {
-    /// The committed default model (see `DEFAULT_FILE`), compiled in.
-    pub fn default_model() -> CostModel {
-        CostModel::parse(DEFAULT_FILE, include_str!("../../assets/cost/default.toml"))
-            .expect("the committed cost file is valid (a test reads it)")
     }
 }

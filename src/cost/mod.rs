@@ -39,4 +39,6 @@ pub use fit::{
     evaluate, evaluate_balance, fit, fit_balance, BalanceFitReport, BalanceSample, FitError,
     FitReport, GroupFit, StageFit, TermFit,
 };
+mod weights;
 pub use model::{BalanceModel, CostModel, PartitionCost, StageModel, StageModels};
+pub use weights::cell_costs;

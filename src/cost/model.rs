@@ -237,6 +237,7 @@ mod tests {
             contacts: 30.0,
             pair_checks: 100.0,
             wall_contacts: 2.0,
+            wall_checks: 0.0,
         };
         let want = 20.0 * 2e-8 + 20.0 * 1e-8 + 100.0 * 4e-9 + 30.0 * 5e-8 + 2.0 * 6e-8;
         assert!((m.cell_weight(&cell) - want).abs() < 1e-20);

@@ -55,6 +55,8 @@ pub struct Decomposition {
     halo_start: Vec<u32>,
     halo: Vec<u32>,
     pub cells_per_rank: Vec<usize>,
+    /// Each rank's neighbouring ranks: those holding one of its cells as a ghost cell.
+    pub peers: Vec<usize>,
 }
 
 impl Decomposition {
@@ -99,6 +101,19 @@ impl Decomposition {
         } else {
             halo_start.resize(n + 1, 0);
         }
+        let mut near: Vec<Vec<u32>> = vec![Vec::new(); ranks];
+        for (c, &r) in owner.iter().enumerate() {
+            near[r as usize]
+                .extend_from_slice(&halo[halo_start[c] as usize..halo_start[c + 1] as usize]);
+        }
+        let peers = near
+            .iter_mut()
+            .map(|v| {
+                v.sort_unstable();
+                v.dedup();
+                v.len()
+            })
+            .collect();
         Decomposition {
             grid,
             ranks,
@@ -106,6 +121,7 @@ impl Decomposition {
             halo_start,
             halo,
             cells_per_rank,
+            peers,
         }
     }
 
@@ -649,6 +665,7 @@ impl<T: Transport> Domain<T> {
             let walls = &r.store.contacts.wall_start;
             r.work.wall_checks = walls.get(r.store.p.n_owned).map_or(0, |&w| w as u64);
             r.work.cells = decomp.cells_per_rank[r.id as usize];
+            r.work.peers = decomp.peers[r.id as usize];
         });
         if built {
             // The ghost requests; applied at the next step's kinematics packing.

@@ -60,6 +60,8 @@ pub struct RankWork {
     pub messages: u64,
     /// Background cells this rank owns.
     pub cells: usize,
+    /// Neighbouring ranks (holding one of its cells as a ghost cell).
+    pub peers: usize,
     /// Particles (owned and ghosts) binned by this step's neighbour build (0 without one).
     pub binned: u64,
     /// Pair slots written into the lists by this step's build.
@@ -462,6 +464,9 @@ pub struct RankTrace {
     bucket_contacts: Vec<u64>,
     /// Steps counted since the last flush.
     steps: u64,
+    /// (id, cell) of every owned particle at the last build, by id: where each was, for the
+    /// moves between builds.
+    build_cells: Vec<(u64, u32)>,
 }
 
 impl Rank {
@@ -512,6 +517,17 @@ impl Rank {
         for &k in &t.pcell {
             t.cell_particles[k as usize] += 1;
         }
+        let mut now: Vec<(u64, u32)> = (0..n).map(|i| (p.id[i], global[i])).collect();
+        now.sort_unstable();
+        for &(id, cell) in &now {
+            if let Ok(k) = t.build_cells.binary_search_by_key(&id, |x| x.0) {
+                let before = t.build_cells[k].1;
+                if before != cell {
+                    *iv.build_moves.entry((before, cell)).or_default() += 1;
+                }
+            }
+        }
+        t.build_cells = now;
         t.cell_walls = vec![0; cells.len()];
         let c = &self.store.contacts;
         t.cell_wall_checks = vec![0; cells.len()];

@@ -7,7 +7,8 @@
 //! - ghosts: the particles of the cells around its own (the one-cell halo);
 //! - pair slots, contacts and listed slots: every cell pair with a cell of its own (a pair
 //!   across two ranks is computed on both);
-//! - migrants: particles that moved between cells of different ranks.
+//! - migrants: particles that moved between cells of different ranks from one build to
+//!   the next.
 //!
 //! The cost model turns those counts into seconds, the slowest rank per interval is the
 //! counted time, and a rebalance costs the model's partition, migration and rebuild.
@@ -21,7 +22,7 @@
 //! step: on packing-quick, 20 configurations at 8 to 64 ranks replay within 0.25 % of their
 //! live counted times.
 
-use crate::balance::{imbalance, Balancer, Costs, LbEvent};
+use crate::balance::{imbalance, Balancer, Costs, LbEvent, WeightModel};
 use crate::config::scene::Balance;
 use crate::cost::{CostModel, Counts, Feature, Stage};
 use crate::dem::neighbour::CellGrid;
@@ -38,6 +39,8 @@ pub struct ReplaySummary {
     pub partitioner: String,
     pub steps: u64,
     pub intervals: usize,
+    /// Steps per counting window: the trace's interval.
+    pub counted_window_steps: u64,
     /// Sum over intervals of the slowest rank's modelled seconds, plus the balancing
     /// events' modelled cost.
     pub counted_parallel_s: f64,
@@ -73,7 +76,7 @@ pub fn trace_grid(trace: &Trace) -> CellGrid {
 }
 
 /// One rank's counted work of `iv` under `decomp`, for every rank.
-fn rank_counts(iv: &Interval, decomp: &Decomposition, peers: &[usize]) -> Vec<Counts> {
+fn rank_counts(iv: &Interval, decomp: &Decomposition) -> Vec<Counts> {
     let ranks = decomp.ranks;
     let mut out = vec![Counts::zero(); ranks];
     for c in &mut out {
@@ -102,11 +105,10 @@ fn rank_counts(iv: &Interval, decomp: &Decomposition, peers: &[usize]) -> Vec<Co
             o[Feature::Listed] += s.listed as f64;
         }
     }
-    // Every step a rank refreshes ghost kinematics with each of its peers, both ways.
-    for (r, &p) in peers.iter().enumerate() {
-        out[r][Feature::Messages] += 2.0 * p as f64 * iv.steps() as f64;
+    for (r, &p) in decomp.peers.iter().enumerate() {
+        out[r][Feature::Peers] += p as f64 * iv.steps() as f64;
     }
-    for (&(from, to), &n) in &iv.moves {
+    for (&(from, to), &n) in &iv.build_moves {
         let (rf, rt) = (
             decomp.owner[from as usize] as usize,
             decomp.owner[to as usize] as usize,
@@ -117,16 +119,6 @@ fn rank_counts(iv: &Interval, decomp: &Decomposition, peers: &[usize]) -> Vec<Co
         }
     }
     out
-}
-
-/// Each rank's peers: the ranks that hold one of its cells as a ghost cell (the relation is
-/// symmetric: they own a cell next to one of its own).
-fn peer_counts(decomp: &Decomposition) -> Vec<usize> {
-    let mut peers: Vec<std::collections::BTreeSet<u32>> = vec![Default::default(); decomp.ranks];
-    for (c, &r) in decomp.owner.iter().enumerate() {
-        peers[r as usize].extend(decomp.halo(c));
-    }
-    peers.iter().map(|p| p.len()).collect()
 }
 
 /// What a rebalance from `old` to `new` at the end of `iv` moves and rebuilds, per rank:
@@ -193,7 +185,6 @@ pub fn replay(
     }
     let (owner, _) = balancer.initial().map_err(|e| e.to_string())?;
     let mut decomp = Decomposition::new(grid.clone(), balance.ranks, owner);
-    let mut peers = peer_counts(&decomp);
     let n_cells = grid.n_cells();
     let (mut slowest, mut mean, mut imb_max) = (0.0, 0.0, 1.0f64);
     let (mut counted_lb, mut measured_partition, mut migrated) = (0.0, 0.0, 0u64);
@@ -206,8 +197,11 @@ pub fn replay(
             + b.rebuild_seconds(rebuilt)
     };
     let mut lost = 0.0;
+    // The cells' work since the last check, for the cost weight.
+    let mut since_check = Interval::default();
+    let mut steps_since_check = 0;
     for iv in &trace.intervals {
-        let counts = rank_counts(iv, &decomp, &peers);
+        let counts = rank_counts(iv, &decomp);
         let costs: Vec<f64> = counts.iter().map(|c| model.step_cost(c)).collect();
         // The builds are a few steps of the interval with their own slowest rank: the
         // neighbour stage's slowest rank and the other stages' slowest rank are taken
@@ -234,13 +228,31 @@ pub fn replay(
             lost_s: lost,
             rebalance_s: event_cost(m, r),
         };
+        let cell_costs = if balance.weights.model == WeightModel::Cost {
+            since_check.merge(iv);
+            steps_since_check += iv.steps();
+            balancer.due(iv.last).map(|_| {
+                let w = crate::cost::cell_costs(&since_check, steps_since_check, model, n_cells);
+                since_check = Interval::default();
+                steps_since_check = 0;
+                w
+            })
+        } else {
+            None
+        };
         let decision = balancer
-            .rebalance(iv.last, iv.time, &counts, &decomp.owner, costs)
+            .rebalance(
+                iv.last,
+                iv.time,
+                &counts,
+                &decomp.owner,
+                costs,
+                cell_costs.as_deref(),
+            )
             .map_err(|e| e.to_string())?;
         if let Some(rb) = decision {
             let old = std::mem::take(&mut decomp.owner);
             decomp = Decomposition::new(grid.clone(), balance.ranks, rb.owner);
-            peers = peer_counts(&decomp);
             let (mig, reb, moved) = rebalance_work(iv, &old, &decomp);
             let most = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
             let mut ev = rb.event;
@@ -262,6 +274,7 @@ pub fn replay(
         partitioner: balancer.partitioner_name().to_string(),
         steps: h.steps,
         intervals: trace.intervals.len(),
+        counted_window_steps: h.every,
         counted_parallel_s: slowest + counted_lb,
         counted_lb_s: counted_lb,
         lb_count: events.len(),

@@ -3,7 +3,6 @@
 //! pictures asked for, shows progress and makes the summary.
 
 use super::{rank_threads, SimError, SimOptions, SimOutcome, Simulation};
-use crate::balance::Scheme;
 use crate::config::Scene;
 use crate::domain::{InProcess, Transport};
 use crate::output::grid::GridSeries;
@@ -44,6 +43,10 @@ pub fn run_with<T: Transport>(
     if opts.collect_samples {
         sim.ledger.collect_samples();
     }
+    sim.ledger.window = opts
+        .count_window
+        .unwrap_or(super::DEFAULT_COUNT_WINDOW)
+        .max(1);
     let sample_every = steps_in(scene.output.every, dt).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
     let vtu_every = steps_in(scene.output.vtu_every, dt).max(1);
@@ -60,18 +63,20 @@ pub fn run_with<T: Transport>(
     let mut pictures = opts.rank_pictures.clone();
     pictures.sort_by(f64::total_cmp);
     let trace_every = match &opts.trace {
+        Some(_) if scene.balance.weights.model == crate::balance::WeightModel::Cost => {
+            return Err(SimError::Setup(
+                "--trace records the work of one trajectory, which no weight changes: record \
+                 it with balance.weight = \"linear\" and replay the cost weight on it"
+                    .into(),
+            ))
+        }
         Some(_) if sim.dom.distributed() => {
             return Err(SimError::Setup(
                 "--trace records in process only (run it without --transport mpi)".into(),
             ))
         }
         Some(_) => {
-            let every = opts.trace_every.unwrap_or(match scene.balance.scheme {
-                Scheme::Frequent { every }
-                | Scheme::Dynamic { every, .. }
-                | Scheme::CostAware { every } => every,
-                _ => scene.output.every,
-            });
+            let every = opts.trace_every.unwrap_or(sim.ledger.window as f64 * dt);
             if !(every.is_finite() && every > 0.0) {
                 return Err(SimError::Setup(format!(
                     "--trace-every must be a positive number of seconds, not {every}"

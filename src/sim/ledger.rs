@@ -4,15 +4,16 @@
 //! come out side by side:
 //! - modelled (measured): sum over steps of the slowest rank's measured seconds, plus the
 //!   balancing events' measured partition, migration and rebuild;
-//! - counted: sum over steps of the slowest rank's modelled seconds, plus the events'
-//!   modelled cost. Deterministic: the same scene gives the same figure bit for bit.
+//! - counted: sum over counting windows (`Ledger::window` steps; a rebalance closes one) of
+//!   the slowest rank's modelled seconds, plus the events' modelled cost. Deterministic: the
+//!   same scene gives the same figure bit for bit.
 //!
 //! The sampled time series takes the interval figures since its last sample; with
 //! `collect` on (calibration), each rank's counts and stage seconds of every interval
 //! become a `cost::Sample`.
 
 use super::LbEvent;
-use crate::cost::{CostModel, Counts, Feature, Sample, StageSeconds};
+use crate::cost::{CostModel, Counts, Feature, Sample, Stage, StageSeconds};
 use crate::domain::{Domain, Rank, Transport};
 
 /// Per-rank figures of one step, gathered to every process (see `row_of`).
@@ -36,7 +37,7 @@ fn counts_of(r: &Rank) -> Counts {
         (Feature::Bytes, w.bytes as f64),
         (Feature::Migrants, w.migrants as f64),
         (Feature::WallChecks, w.wall_checks as f64),
-        (Feature::Messages, w.messages as f64),
+        (Feature::Peers, w.peers as f64),
     ])
 }
 
@@ -90,9 +91,15 @@ pub struct Ledger {
     pub migrated_lb: u64,
     /// Largest load imbalance of a sampling interval (measured).
     pub imbalance_max: f64,
-    /// Time lost to imbalance since the last rebalance: the sum over steps of the slowest
+    /// Time lost to imbalance since the last rebalance: the sum over windows of the slowest
     /// minus the mean rank's modelled seconds (the cost-aware scheme's trigger).
     pub counted_lost_s: f64,
+    /// Steps per counting window (see `close_window`), and the window being summed: each
+    /// rank's modelled seconds of the neighbour builds and of the other stages.
+    pub window: u64,
+    window_steps: u64,
+    window_build: Vec<f64>,
+    window_rest: Vec<f64>,
     /// Per rank, measured seconds by stage over the run (integrate, forces, neighbour,
     /// exchange, other), for the timing breakdown.
     pub stage_totals: Vec<[f64; 5]>,
@@ -132,6 +139,10 @@ impl Ledger {
             migrated_lb: 0,
             imbalance_max: 1.0,
             counted_lost_s: 0.0,
+            window: 1,
+            window_steps: 0,
+            window_build: vec![0.0; ranks],
+            window_rest: vec![0.0; ranks],
             stage_totals: vec![[0.0; 5]; ranks],
             interval_cpu: vec![0.0; ranks],
             interval_slowest: 0.0,
@@ -183,14 +194,14 @@ impl Ledger {
     /// with the slowest process's partition and the slowest rank's migration and rebuild,
     /// measured and modelled.
     pub(super) fn book(&mut self, rows: &[RankRow], event: Option<&mut LbEvent>) {
-        let (mut max, mut sum, mut cmax, mut csum, mut ghosts) = (0.0f64, 0.0, 0.0f64, 0.0, 0.0);
+        let (mut max, mut sum, mut ghosts) = (0.0f64, 0.0, 0.0);
         for (k, row) in rows.iter().enumerate() {
             let counts = row_counts(row);
-            let counted = self.model.step_cost(&counts);
+            let build = self.model.stage_cost(Stage::Neighbour, &counts);
+            self.window_build[k] += build;
+            self.window_rest[k] += self.model.step_cost(&counts) - build;
             max = max.max(row[0]);
             sum += row[0];
-            cmax = cmax.max(counted);
-            csum += counted;
             ghosts += counts[Feature::Ghosts];
             self.interval_cpu[k] += row[0];
             self.rank_cpu_s += row[1] + row[2];
@@ -207,9 +218,10 @@ impl Ledger {
         let n = rows.len() as f64;
         self.slowest_s += max;
         self.mean_s += sum / n;
-        self.counted_slowest_s += cmax;
-        self.counted_mean_s += csum / n;
-        self.counted_lost_s += cmax - csum / n;
+        self.window_steps += 1;
+        if self.window_steps >= self.window || event.is_some() {
+            self.close_window();
+        }
         self.interval_slowest += max;
         self.interval_mean += sum / n;
         self.rank_cpu_s += sum;
@@ -229,6 +241,39 @@ impl Ledger {
             self.migrated_lb += ev.migrated_particles;
             self.counted_lost_s = 0.0;
         }
+    }
+
+    /// The modelled time lost to imbalance since the last rebalance, the open window
+    /// included (what the cost-aware scheme weighs).
+    pub fn lost_now(&self) -> f64 {
+        let most = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        let n = self.window_rest.len() as f64;
+        let mean =
+            (self.window_rest.iter().sum::<f64>() + self.window_build.iter().sum::<f64>()) / n;
+        self.counted_lost_s + most(&self.window_rest) + most(&self.window_build) - mean
+    }
+
+    /// Books the counting window: its slowest rank's modelled seconds (the builds' slowest
+    /// rank and the other stages' slowest rank apart) and its mean rank's. A window of one
+    /// step is the bulk-synchronous bound, every step paying its slowest rank; a longer one
+    /// counts the imbalance that lasts, which is what a partition can act on (a burst of
+    /// collisions on one rank for a few steps is not), and is what a replay of a trace with
+    /// the same interval reproduces. A rebalance closes the window.
+    pub fn close_window(&mut self) {
+        if self.window_steps == 0 {
+            return;
+        }
+        let most = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        let slowest = most(&self.window_rest) + most(&self.window_build);
+        let n = self.window_rest.len() as f64;
+        let mean =
+            (self.window_rest.iter().sum::<f64>() + self.window_build.iter().sum::<f64>()) / n;
+        self.counted_slowest_s += slowest;
+        self.counted_mean_s += mean;
+        self.counted_lost_s += slowest - mean;
+        self.window_rest.iter_mut().for_each(|x| *x = 0.0);
+        self.window_build.iter_mut().for_each(|x| *x = 0.0);
+        self.window_steps = 0;
     }
 
     /// The interval since the last call, and a fresh one; with `collect`, its samples

@@ -56,6 +56,9 @@ pub struct SimOptions {
     /// The cost model for the counted times (default: the committed one,
     /// `cost::CostModel::default_model`).
     pub cost_model: Option<crate::cost::CostModel>,
+    /// Steps per counting window of the counted time (`Ledger::close_window`); default
+    /// `DEFAULT_COUNT_WINDOW`.
+    pub count_window: Option<u64>,
     /// Keep every rank's counts and measured stage seconds of every sampling interval
     /// (`SimOutcome::samples`, for `dembal calibrate`).
     pub collect_samples: bool,
@@ -70,6 +73,11 @@ pub struct SimOutcome {
     /// With `SimOptions::collect_samples`: the cost model's fit samples.
     pub samples: Vec<crate::cost::Sample>,
 }
+
+/// Steps per counting window by default: long enough that a burst of collisions on one
+/// rank for a few steps does not count as imbalance, short against any balancing interval.
+/// A trace is recorded at the same interval by default, so its replays count alike.
+pub const DEFAULT_COUNT_WINDOW: u64 = 100;
 
 /// Threads the virtual ranks run on: `DEMBAL_THREADS` if set, else 1. Only wall-clock speed
 /// depends on it; every rank's work is measured on its own thread's CPU clock. One is the

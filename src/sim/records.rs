@@ -82,6 +82,8 @@ pub struct RunSummary {
     /// every run and machine for the same scene and cost model.
     pub counted_parallel_s: f64,
     pub counted_parallel_note: String,
+    /// Steps per counting window of the counted time.
+    pub counted_window_steps: u64,
     /// The balancing events' modelled cost, summed.
     pub counted_lb_s: f64,
     /// Sum over steps of the slowest over the mean rank's modelled seconds.
@@ -134,7 +136,7 @@ pub struct RunSummary {
 pub const MODELLED_NOTE: &str =
     "modelled from per-rank thread CPU time: sum over steps of the slowest rank plus balancing time";
 pub const COUNTED_NOTE: &str =
-    "counted: the cost model applied to each rank's counted work, sum over steps of the slowest rank plus the modelled balancing cost";
+    "counted: the cost model applied to each rank's counted work, sum over counting windows of the slowest rank plus the modelled balancing cost";
 pub const MPI_NOTE: &str =
     "measured under MPI from per-rank wall clocks: sum over steps of the slowest rank's compute (communication wait excluded) plus balancing time";
 
@@ -236,6 +238,7 @@ impl<T: Transport> Simulation<'_, T> {
     /// `records` is the run's time series: figures of the whole run (a silo's steady flow
     /// rate, a drum's steady-state angle) come from its samples.
     pub fn summary(&mut self, wall: f64, loop_wall: f64, records: &[StepRecord]) -> RunSummary {
+        self.ledger.close_window();
         let scene = self.scene;
         let n = self.dom.n_particles();
         let steps = self.dom.step;
@@ -287,6 +290,7 @@ impl<T: Transport> Simulation<'_, T> {
             modelled_parallel_note: if mpi { MPI_NOTE } else { MODELLED_NOTE }.to_string(),
             counted_parallel_s: self.ledger.counted_s(),
             counted_parallel_note: COUNTED_NOTE.to_string(),
+            counted_window_steps: self.ledger.window,
             counted_lb_s: self.ledger.counted_lb_s,
             counted_imbalance_mean: self.ledger.counted_imbalance_mean(),
             stage_integrate_s: stage(0).0,

@@ -6,7 +6,7 @@
 use super::insertion::Inserter;
 use super::ledger::{rank_rows, Ledger};
 use super::{rank_threads, LbEvent, SimError};
-use crate::balance::{Balancer, Costs};
+use crate::balance::{Balancer, Costs, WeightModel};
 use crate::config::Scene;
 use crate::dem::neighbour::CellGrid;
 use crate::dem::V3;
@@ -91,6 +91,17 @@ impl<'a, T: Transport> Simulation<'a, T> {
         };
         sim.insert_due(0)?;
         sim.dom.prime();
+        if b.weights.model == WeightModel::Cost {
+            if sim.dom.distributed() {
+                return Err(SimError::Setup(
+                    "balance.weight = \"cost\" runs in process only (the per-cell work is not \
+                     gathered under MPI)"
+                        .into(),
+                ));
+            }
+            // The cells' counted work since the last check is the cost weight's input.
+            sim.dom.trace_on();
+        }
         Ok(sim)
     }
 
@@ -118,9 +129,10 @@ impl<'a, T: Transport> Simulation<'a, T> {
     fn costs(&self) -> Costs {
         let ranks = self.balancer.ranks;
         let per_rank = self.dom.n_particles() as f64 / ranks as f64;
-        let (migrants, rebuilt) = crate::balance::predicted_rebalance(self.lb_events.last(), per_rank);
+        let (migrants, rebuilt) =
+            crate::balance::predicted_rebalance(self.lb_events.last(), per_rank);
         Costs {
-            lost_s: self.ledger.counted_lost_s,
+            lost_s: self.ledger.lost_now(),
             rebalance_s: self.ledger.counted_event_s(ranks, migrants, rebuilt),
         }
     }
@@ -142,9 +154,23 @@ impl<'a, T: Transport> Simulation<'a, T> {
             let counts = self.dom.cell_counts();
             let t0 = Instant::now();
             let costs = self.costs();
+            let cell_costs = (self.balancer.weights.model == WeightModel::Cost)
+                .then(|| self.dom.trace_close())
+                .flatten()
+                .map(|iv| {
+                    let n = self.dom.decomp.grid.n_cells();
+                    crate::cost::cell_costs(&iv, iv.steps(), &self.ledger.model, n)
+                });
             let decision = self
                 .balancer
-                .rebalance(step, self.dom.time, &counts, &self.dom.decomp.owner, costs)
+                .rebalance(
+                    step,
+                    self.dom.time,
+                    &counts,
+                    &self.dom.decomp.owner,
+                    costs,
+                    cell_costs.as_deref(),
+                )
                 .map_err(SimError::Partition)?;
             if let Some(rb) = decision {
                 // The new ghost maps (halo of every cell) are part of the serial work.

@@ -4,7 +4,7 @@
 //! Layout (all integers LEB128 varints unless said; f64 as 8 bytes little-endian):
 //! ```text
 //! "DEMBALTR"  8 bytes magic
-//! version     u32 little-endian (2)
+//! version     u32 little-endian (3)
 //! header      u32 little-endian length, then that many bytes of JSON: scene, scene_doc,
 //!             code_version, dt, every, dims [3], origin [3], cell_size, steps
 //! intervals   repeated until the end marker:
@@ -17,6 +17,7 @@
 //!             slot_steps, contacts, listed
 //!   n_moves, then per move (ascending by (from, to)): from - previous from,
 //!             zigzag(to - from), particles
+//!   n_build_moves, then the same per move between consecutive builds
 //! "DEMBALEN"  8 bytes end marker, then the number of intervals
 //! ```
 //! A cell or pair with nothing to say is not written. The size per million cell-samples
@@ -27,7 +28,7 @@ use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"DEMBALTR";
 const END: &[u8; 8] = b"DEMBALEN";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 fn varint(out: &mut Vec<u8>, mut v: u64) {
     loop {
@@ -76,7 +77,13 @@ pub fn encode(trace: &Trace) -> Vec<u8> {
         for (&c, s) in &iv.cells {
             varint(&mut out, c as u64 - prev);
             prev = c as u64;
-            for v in [s.particle_steps, s.wall_contacts, s.wall_checks, s.binned, s.now] {
+            for v in [
+                s.particle_steps,
+                s.wall_contacts,
+                s.wall_checks,
+                s.binned,
+                s.now,
+            ] {
                 varint(&mut out, v);
             }
         }
@@ -90,13 +97,15 @@ pub fn encode(trace: &Trace) -> Vec<u8> {
                 varint(&mut out, v);
             }
         }
-        varint(&mut out, iv.moves.len() as u64);
-        let mut prev = 0u64;
-        for (&(from, to), &n) in &iv.moves {
-            varint(&mut out, from as u64 - prev);
-            prev = from as u64;
-            varint(&mut out, zigzag(to as i64 - from as i64));
-            varint(&mut out, n);
+        for moves in [&iv.moves, &iv.build_moves] {
+            varint(&mut out, moves.len() as u64);
+            let mut prev = 0u64;
+            for (&(from, to), &n) in moves {
+                varint(&mut out, from as u64 - prev);
+                prev = from as u64;
+                varint(&mut out, zigzag(to as i64 - from as i64));
+                varint(&mut out, n);
+            }
         }
     }
     out.extend_from_slice(END);
@@ -248,15 +257,17 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
             };
             iv.pairs.insert((prev as u32, b as u32), sums);
         }
-        let mut prev = 0u64;
-        for _ in 0..r.varint()? {
-            prev += r.u32()? as u64;
-            let to = prev as i64 + unzigzag(r.varint()?);
-            if to < 0 || to as u64 >= n_cells {
-                return Err(format!("move to cell {to} outside the grid"));
+        for moves in [&mut iv.moves, &mut iv.build_moves] {
+            let mut prev = 0u64;
+            for _ in 0..r.varint()? {
+                prev += r.u32()? as u64;
+                let to = prev as i64 + unzigzag(r.varint()?);
+                if to < 0 || to as u64 >= n_cells {
+                    return Err(format!("move to cell {to} outside the grid"));
+                }
+                let n = r.varint()?;
+                moves.insert((prev as u32, to as u32), n);
             }
-            let n = r.varint()?;
-            iv.moves.insert((prev as u32, to as u32), n);
         }
         intervals.push(iv);
     }
@@ -314,6 +325,7 @@ mod tests {
             },
         );
         iv.moves.insert((4, 3), 2);
+        iv.build_moves.insert((3, 4), 5);
         iv.moves.insert((900, 899), 1);
         Trace {
             header: Header {

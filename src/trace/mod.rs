@@ -16,7 +16,8 @@
 //! - per cell pair (a cell with itself or with one of its 26 neighbours): pair slots summed
 //!   over steps, touching contacts summed over steps, slots listed at builds;
 //! - the moves: particles whose cell now differs from their cell at the last build, by
-//!   (from, to) (for migration at a rebalance);
+//!   (from, to) (for migration at a rebalance), and the moves between consecutive builds
+//!   (the migration of the natural rebuilds);
 //! - the neighbour builds of the interval.
 //!
 //! It knows cells and counts only (no particles, no ranks): `domain` fills the sums,
@@ -65,6 +66,9 @@ pub struct Interval {
     pub pairs: BTreeMap<(u32, u32), PairSums>,
     /// Particles by (cell at the last build, cell now) where the two differ.
     pub moves: BTreeMap<(u32, u32), u64>,
+    /// Particles by (cell at the previous build, cell at this build) where the two differ,
+    /// summed over the interval's builds: the migration of the natural rebuilds.
+    pub build_moves: BTreeMap<(u32, u32), u64>,
 }
 
 impl Interval {
@@ -99,6 +103,9 @@ impl Interval {
         }
         for (&k, &n) in &other.moves {
             *self.moves.entry(k).or_default() += n;
+        }
+        for (&k, &n) in &other.build_moves {
+            *self.build_moves.entry(k).or_default() += n;
         }
     }
 }
