@@ -535,6 +535,7 @@ pub(crate) mod tests {
                     (PairChecks, 5e-9),
                     (Contacts, 6e-8),
                     (WallContacts, 1e-7),
+                    (WallChecks, 1e-8),
                 ],
             ),
             (
@@ -543,7 +544,7 @@ pub(crate) mod tests {
             ),
             (
                 Stage::Exchange,
-                &[(Steps, 3e-6), (Ghosts, 2e-8), (Migrants, 5e-7)],
+                &[(Steps, 3e-6), (Ghosts, 2e-8), (Migrants, 5e-7), (Peers, 2e-7)],
             ),
         ];
         for (stage, cs) in coef {
@@ -582,6 +583,8 @@ pub(crate) mod tests {
                     (Feature::Listed, binned * rng.uniform(5.0, 10.0)),
                     (Feature::Bytes, ghosts * rng.uniform(100.0, 300.0)),
                     (Feature::Migrants, owned * rng.uniform(0.0, 0.01)),
+                    (Feature::WallChecks, owned * rng.uniform(0.0, 2.0)),
+                    (Feature::Peers, steps * rng.uniform(1.0, 26.0)),
                 ]);
                 let mut seconds = model.stage_costs(&counts);
                 for v in seconds.0.iter_mut() {
