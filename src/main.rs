@@ -376,10 +376,12 @@ fn run(cli: Cli) -> Result<()> {
             let sc = dembal::config::load_scene(&scene, &set)?;
             let out = dembal::sim::run(&sc, &opts)
                 .with_context(|| format!("running {}", scene.display()))?;
-            if let (Some(path), Some((bytes, intervals))) = (&trace, out.trace) {
+            if let (Some(path), Some((bytes, intervals, cells))) = (&trace, out.trace) {
                 eprintln!(
-                    "trace: {} ({intervals} intervals, {bytes} bytes)",
-                    path.display()
+                    "trace: {} ({intervals} intervals, {cells} cell-samples, {bytes} bytes: \
+                     {:.1} MB per million cell-samples)",
+                    path.display(),
+                    bytes as f64 / cells.max(1) as f64
                 );
             }
             print_summary(&out.summary, json)

@@ -90,7 +90,9 @@ fn replayed_configurations_match_their_live_runs() {
     let dir = tempfile::tempdir().unwrap();
     // The trace's interval is the counting window, 100 steps (0.001 s): 20 intervals.
     let (t, rec) = record(dir.path(), &["balance.scheme=\"none\""], None);
-    assert!(rec.trace.is_some_and(|(bytes, n)| bytes > 0 && n == 20));
+    assert!(rec
+        .trace
+        .is_some_and(|(bytes, n, cells)| bytes > 0 && n == 20 && cells > 20));
     let model = CostModel::default_model();
     let schemes = ["none", "once", "frequent", "dynamic", "cost-aware"];
     let mut worst: f64 = 0.0;

@@ -1,4 +1,4 @@
-//! Decomposition never changes physics (DESIGN.md invariant 1): R virtual ranks, any
+//! Decomposition never changes physics (ARCHITECTURE.md invariant 1): R virtual ranks, any
 //! partitioner, weight and scheme give particle states bit-identical to one rank at every
 //! step, including the steps right after a rebalance and its migration; contact history
 //! crosses ranks with its particle; the dynamic scheme rebalances only when its criterion

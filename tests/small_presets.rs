@@ -1,6 +1,6 @@
 //! The small presets of the drum, the silo and the V-blender (experiments/scenes/*-small.toml)
 //! through the decomposition: every partitioner x every scheme on several virtual ranks, each
-//! compared with one rank (DESIGN.md invariant 1) at a checkpoint every 250 steps, with the
+//! compared with one rank (ARCHITECTURE.md invariant 1) at a checkpoint every 250 steps, with the
 //! drum's mantle and caps and the V-blender's vessel rotating and the silo's stopper removed
 //! mid-run. The presets are the files a user runs, shrunk only in particle count, filling
 //! region and time (the `--set` overrides below) so the 63 runs take seconds, not hours.

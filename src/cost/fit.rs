@@ -544,7 +544,12 @@ pub(crate) mod tests {
             ),
             (
                 Stage::Exchange,
-                &[(Steps, 3e-6), (Ghosts, 2e-8), (Migrants, 5e-7), (Peers, 2e-7)],
+                &[
+                    (Steps, 3e-6),
+                    (Ghosts, 2e-8),
+                    (Migrants, 5e-7),
+                    (Peers, 2e-7),
+                ],
             ),
         ];
         for (stage, cs) in coef {

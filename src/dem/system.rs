@@ -6,7 +6,7 @@
 //! ```text
 //! kick(dt/2) ; drift(dt) ; t += dt
 //! [exchange ghosts | migrate + rebuild when max displacement > skin/2]
-//! forces ; kick(dt/2) ; check (NaN, runaway speed)
+//! forces ; kick(dt/2) ; check (NaN, runaway speed, energy bound, penetration: `check`)
 //! ```
 
 use super::check::{most_energetic, Verdict};

@@ -1,6 +1,7 @@
 //! The experiment runner: reads experiment files (`spec`), gives every run an id (`identity`),
 //! executes the runs with resume and progress (`exec`, with `util::progress`) and hands the records to
-//! `results` for the tables. It knows specs and files, never physics: a scene key is a dotted
+//! `results` for the tables; `calibrate` fits the cost model (`dembal calibrate`). It knows
+//! specs and files, never physics: a scene key is a dotted
 //! path that `config` validates, and a run is one call of `sim::run`.
 
 pub mod calibrate;

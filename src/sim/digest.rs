@@ -1,6 +1,6 @@
 //! The state digest: one hash of every particle's state, in id order over the exact bits, so
 //! it is the same for every rank count, partitioner, weight and scheme (the invariance tests
-//! and the restart tests compare it).
+//! compare it).
 
 use crate::dem::{ParticleState, Particles, V3};
 use crate::util::Digest;

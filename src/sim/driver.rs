@@ -133,10 +133,9 @@ pub fn run_with<T: Transport>(
                 intervals,
             };
             let n = t.intervals.len();
-            Some((
-                crate::trace::file::write(path, &t).map_err(SimError::Io)?,
-                n,
-            ))
+            let cell_samples = t.intervals.iter().map(|i| i.cells.len() as u64).sum();
+            let bytes = crate::trace::file::write(path, &t).map_err(SimError::Io)?;
+            Some((bytes, n, cell_samples))
         }
         _ => None,
     };

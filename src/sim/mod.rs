@@ -5,7 +5,8 @@
 //! - `simulation`: the `Simulation` (domain, balancer, inserter, ledger) and one step;
 //! - `insertion`: the insertion schedule (`Inserter`);
 //! - `ledger`: the work accounting; the modelled parallel time is the sum over steps of the
-//!   slowest rank's seconds plus the balancing time;
+//!   slowest rank's measured seconds plus the balancing time, the counted parallel time the
+//!   same over counting windows from the cost model applied to the ranks' counted work;
 //! - `records`: the time series (`StepRecord`) and the summary (`RunSummary`);
 //! - `digest`: the decomposition-independent state digest;
 //! - `frames`: VTU and grid frames and rank pictures of the current state (formats in
@@ -68,8 +69,9 @@ pub struct SimOutcome {
     pub summary: RunSummary,
     pub steps: Vec<StepRecord>,
     pub lb_events: Vec<LbEvent>,
-    /// The trace recorded (with `SimOptions::trace`): its size in bytes and intervals.
-    pub trace: Option<(u64, usize)>,
+    /// The trace recorded (with `SimOptions::trace`): its size in bytes, its intervals and
+    /// its cell-samples (occupied cells summed over intervals).
+    pub trace: Option<(u64, usize, u64)>,
     /// With `SimOptions::collect_samples`: the cost model's fit samples.
     pub samples: Vec<crate::cost::Sample>,
 }

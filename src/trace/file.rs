@@ -21,7 +21,7 @@
 //! "DEMBALEN"  8 bytes end marker, then the number of intervals
 //! ```
 //! A cell or pair with nothing to say is not written. The size per million cell-samples
-//! (occupied cells times intervals) is what `dembal sim --trace` prints at the end.
+//! (occupied cells summed over intervals) is what `dembal sim --trace` prints at the end.
 
 use super::{CellSums, Header, Interval, PairSums, Trace};
 use std::path::Path;
