@@ -27,16 +27,7 @@ fn main() {
         let mut rec = sc.sets.clone();
         rec.extend(["balance.ranks=1".into(), "balance.scheme=\"none\"".into()]);
         let scene = load_scene(&sc.file, &rec).unwrap_or_else(|e| panic!("{e}"));
-        let out = sim::run(
-            &scene,
-            &SimOptions {
-                quiet: true,
-                vtu: Some(false),
-                trace: Some(trace.clone()),
-                ..Default::default()
-            },
-        )
-        .expect("recording run");
+        let out = run(&scene, Some(trace.clone()));
         let (bytes, intervals, cells) = out.trace.expect("a trace");
         eprintln!(
             "{}: trace of {intervals} intervals, {cells} cell-samples, {:.1} MB ({:.1} MB per million cell-samples)",
@@ -62,16 +53,7 @@ fn main() {
                         format!("balance.at={at}"),
                     ]);
                     let live_scene = load_scene(&sc.file, &sets).unwrap_or_else(|e| panic!("{e}"));
-                    let live = sim::run(
-                        &live_scene,
-                        &SimOptions {
-                            quiet: true,
-                            vtu: Some(false),
-                            ..Default::default()
-                        },
-                    )
-                    .expect("live run")
-                    .summary;
+                    let live = run(&live_scene, None).summary;
                     let bsets: Vec<String> = sets
                         .iter()
                         .filter(|s| s.starts_with("balance."))
@@ -102,6 +84,17 @@ fn main() {
             100.0 * worst
         );
     }
+}
+
+/// One quiet run, recording a trace to `trace` if given.
+fn run(scene: &dembal::config::Scene, trace: Option<std::path::PathBuf>) -> sim::SimOutcome {
+    let opts = SimOptions {
+        quiet: true,
+        vtu: Some(false),
+        trace,
+        ..Default::default()
+    };
+    sim::run(scene, &opts).unwrap_or_else(|e| panic!("{}: {e}", scene.name))
 }
 
 fn tempfile_dir() -> std::path::PathBuf {
