@@ -7,11 +7,11 @@ use dembal::config::scene::parse_scene;
 use dembal::cost::CostModel;
 use dembal::sim::{self, SimOptions};
 
-fn bed_scene(sets: &[String]) -> dembal::config::Scene {
+pub(crate) fn bed_scene(sets: &[String]) -> dembal::config::Scene {
     parse_scene("<bed>", &crate::invariance::bed().toml(), sets).unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn sets(v: &[&str]) -> Vec<String> {
+pub(crate) fn sets(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
 
@@ -25,7 +25,7 @@ fn quiet() -> SimOptions {
 
 /// Records the bed on one rank into `dir`/bed.trace in intervals of `every` seconds; the
 /// trace read back, and the run.
-fn record(
+pub(crate) fn record(
     dir: &std::path::Path,
     extra: &[&str],
     every: f64,

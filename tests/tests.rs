@@ -9,6 +9,7 @@ mod mpi;
 mod output;
 mod parquet_python;
 mod physics;
+mod replay_runs;
 mod report_figures;
 mod runner;
 mod scene_errors;

@@ -18,6 +18,8 @@ pub const HOST: &str = "host";
 pub const CPU: &str = "cpu";
 pub const DEMBAL_VERSION: &str = "dembal_version";
 pub const STARTED_UTC: &str = "started_utc";
+/// How the run computed: `sim` (simulated) or `replay` (replayed on a trace).
+pub const MODE: &str = "mode";
 
 // Parameter columns (dotted scene keys, dots as underscores).
 pub const BALANCE_PARTITIONER: &str = "balance_partitioner";
@@ -40,6 +42,8 @@ pub const RANKS: &str = "ranks";
 /// The summary's partitioner (`balance_partitioner` is the parameter).
 pub const PARTITIONER: &str = "partitioner";
 pub const MODELLED_PARALLEL_S: &str = "modelled_parallel_s";
+/// The cost model's parallel time (simulated and replayed runs both have it).
+pub const COUNTED_PARALLEL_S: &str = "counted_parallel_s";
 pub const WALL_S: &str = "wall_s";
 pub const SIMULATED_TIME: &str = "simulated_time";
 pub const PARTICLE_STEPS_PER_S: &str = "particle_steps_per_s";

@@ -112,10 +112,10 @@ impl<'a> Runs<'a> {
             .unwrap_or_else(|| vec!["–".into(); self.n])
     }
     fn time_label(&self) -> &'static str {
-        if self.time_col == c::MODELLED_PARALLEL_S {
-            "modelled parallel time (s)"
-        } else {
-            "wall time (s)"
+        match self.time_col {
+            c::MODELLED_PARALLEL_S => "modelled parallel time (s)",
+            c::COUNTED_PARALLEL_S => "counted parallel time (s)",
+            _ => "wall time (s)",
         }
     }
 }

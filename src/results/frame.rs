@@ -127,11 +127,20 @@ pub fn param_columns(df: &DataFrame) -> Vec<String> {
     ordered
 }
 
-/// The time a runs table is compared by: the modelled parallel time when the table has it
-/// (what R ranks would take), else the wall time of the process.
+/// The time a runs table is compared by: the modelled parallel time when every run has it
+/// (what R ranks would take), else the counted parallel time when every run has that (the
+/// cost model's price of the work: replayed runs have only it), else the wall time of the
+/// process.
 pub fn time_column(df: &DataFrame) -> &'static str {
-    if has(df, c::MODELLED_PARALLEL_S) {
+    let complete = |name: &str| df.column(name).is_ok_and(|col| col.null_count() == 0);
+    // Replayed runs have no measured time, simulated and replayed ones both have the
+    // counted time: a table that mixes them (or holds replays only) compares by that.
+    if complete(c::MODELLED_PARALLEL_S)
+        || (has(df, c::MODELLED_PARALLEL_S) && !complete(c::COUNTED_PARALLEL_S))
+    {
         c::MODELLED_PARALLEL_S
+    } else if complete(c::COUNTED_PARALLEL_S) {
+        c::COUNTED_PARALLEL_S
     } else {
         c::WALL_S
     }

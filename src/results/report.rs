@@ -3,8 +3,9 @@
 //!
 //! One row per combination of the varying parameters (case, partitioner, weight, scheme,
 //! ranks, ... : whatever the experiment's matrix varied, read from the `params` column), with
-//! the mean and standard deviation over repeats of the time (`modelled_parallel_s` when the
-//! table has it, else `wall_s`), the speed-up against scheme `none` with the same other
+//! the mean and standard deviation over repeats of the time (`modelled_parallel_s` when every
+//! run has it, else `counted_parallel_s` when every run has that, as replayed runs do, else
+//! `wall_s`), the speed-up against scheme `none` with the same other
 //! parameters, the balancing count, the share of time spent balancing and the imbalance.
 //! A column the table does not have yet is left out, not an error.
 //!
@@ -125,15 +126,15 @@ fn render(dir: &Path, runs: &DataFrame) -> anyhow::Result<String> {
     let time = time_column(runs);
     anyhow::ensure!(
         has(runs, time),
-        "the runs table has neither modelled_parallel_s nor wall_s"
+        "the runs table has none of modelled_parallel_s, counted_parallel_s, wall_s"
     );
     let _ = writeln!(
         md,
         "- time: `{time}`{}",
-        if time == c::WALL_S {
-            " (no modelled parallel time in the table yet: wall time of one process, with `jobs` runs sharing the cores)"
-        } else {
-            " (modelled parallel time: sum over steps of the slowest rank, plus balancing)"
+        match time {
+            c::WALL_S => " (no modelled parallel time in the table yet: wall time of one process, with `jobs` runs sharing the cores)",
+            c::COUNTED_PARALLEL_S => " (counted parallel time: the cost model's price of the slowest rank's work, plus balancing; replayed runs have no measured time)",
+            _ => " (modelled parallel time: sum over steps of the slowest rank, plus balancing)",
         }
     );
     let params = param_columns(runs);

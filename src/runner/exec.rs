@@ -1,14 +1,18 @@
 //! Executing a plan: skip what finished, run the rest on `--jobs` threads (each run
 //! single-threaded), write each run's part files (runs part last), record failures, merge.
+//! A run simulates its scene, or replays it on a trace (`RunKind::Replay`): both write the
+//! same runs and lb_events parts, with `mode` saying which; a replay has no steps rows.
 //!
 //! A run is finished when `parts/<id>/runs.parquet` exists. A failed run leaves only
 //! `failed/<id>.json` (its error and parameters), is never a row of the tables and is tried
 //! again by the next `dembal run`; one failure does not stop the others unless `fail_fast`.
 
-use super::spec::{lookup, Experiment, Plan, RunSpec};
+use super::spec::{lookup, Experiment, Plan, RunKind, RunSpec};
+use crate::balance::LbEvent;
+use crate::replay::ReplayOutcome;
 use crate::results::provenance::{utc_now, Provenance};
 use crate::results::tables::{self, frame, lb_event_schema, Cell, Merged, Row};
-use crate::sim::{self, SimOptions, SimOutcome};
+use crate::sim::{self, SimOptions, SimOutcome, StepRecord};
 use crate::util::atomic_write;
 use crate::util::progress::Reporter;
 use crate::util::text::column_name;
@@ -53,14 +57,35 @@ impl ExecOutcome {
     }
 }
 
-/// The balancing events of a run as serialized records (flattened like every record, so a new
-/// field of `LbEvent` becomes a column by itself).
-fn lb_event_values(out: &SimOutcome) -> anyhow::Result<Vec<serde_json::Value>> {
-    Ok(out
-        .lb_events
-        .iter()
-        .map(serde_json::to_value)
-        .collect::<Result<_, _>>()?)
+/// What a run produced: a simulation's records, or a replay's.
+enum Output {
+    Sim(SimOutcome),
+    Replay(ReplayOutcome),
+}
+
+impl Output {
+    /// The summary as a serialized record (flattened into the runs row).
+    fn summary(&self) -> serde_json::Result<serde_json::Value> {
+        match self {
+            Output::Sim(o) => serde_json::to_value(&o.summary),
+            Output::Replay(o) => serde_json::to_value(&o.summary),
+        }
+    }
+
+    /// The sampled steps (a replay samples none: it has interval sums, not states).
+    fn steps(&self) -> &[StepRecord] {
+        match self {
+            Output::Sim(o) => &o.steps,
+            Output::Replay(_) => &[],
+        }
+    }
+
+    fn lb_events(&self) -> &[LbEvent] {
+        match self {
+            Output::Sim(o) => &o.lb_events,
+            Output::Replay(o) => &o.lb_events,
+        }
+    }
 }
 
 /// Runs every unfinished run of `plan`, writes their parts under `exp.output` and merges the
@@ -222,8 +247,14 @@ fn run_one(
         vtu: Some(false),
         ..Default::default()
     };
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        sim::run(&spec.scene, &opts)
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &spec.kind {
+        RunKind::Sim => sim::run(&spec.scene, &opts)
+            .map(Output::Sim)
+            .map_err(|e| e.to_string()),
+        RunKind::Replay(t) => t
+            .run(&spec.scene.balance)
+            .map(Output::Replay)
+            .map_err(|e| format!("{}: {e}", t.file.display())),
     }));
     let outcome = match result {
         Ok(Ok(out)) => Ok(out),
@@ -264,6 +295,7 @@ fn run_one(
                 "experiment": exp.name,
                 "matrix": spec.matrix,
                 "case": spec.case,
+                "mode": spec.mode(),
                 "params": serde_json::from_str::<serde_json::Value>(&spec.params_json()).unwrap_or_default(),
                 "repeat": spec.repeat,
                 "seed": spec.seed,
@@ -299,7 +331,7 @@ fn write_run(
     jobs: usize,
     started: &str,
     run_wall_s: f64,
-    out: &SimOutcome,
+    out: &Output,
 ) -> anyhow::Result<()> {
     let prov = serde_json::to_value(prov)?;
     let mut run = Row::default();
@@ -308,6 +340,7 @@ fn write_run(
     run.str("experiment", &exp.name);
     run.str("matrix", &spec.matrix);
     run.str("case", &spec.case);
+    run.str("mode", spec.mode());
     run.push("repeat", Cell::Int(spec.repeat as i64));
     run.push("seed", Cell::Int(spec.seed as i64));
     for key in &plan.param_keys {
@@ -320,13 +353,13 @@ fn write_run(
     run.str("scene_file", spec.scene_file.display().to_string());
     run.str("sim_command", spec.sim_command());
     run.push("jobs", Cell::Int(jobs as i64));
-    run.push_json(&serde_json::to_value(&out.summary)?);
+    run.push_json(&out.summary()?);
     run.push("run_wall_s", Cell::Float(run_wall_s));
     provenance_cells(&mut run, &prov, started);
     run.str("finished_utc", utc_now());
 
-    let mut steps = Vec::with_capacity(out.steps.len());
-    for rec in &out.steps {
+    let mut steps = Vec::with_capacity(out.steps().len());
+    for rec in out.steps() {
         let mut r = Row::default();
         r.str("run_id", &spec.id);
         r.push_json(&serde_json::to_value(rec)?);
@@ -334,10 +367,11 @@ fn write_run(
         steps.push(r);
     }
     let mut events = Vec::new();
-    for ev in lb_event_values(out)? {
+    // Flattened like every record, so a new field of `LbEvent` becomes a column by itself.
+    for ev in out.lb_events() {
         let mut r = Row::default();
         r.str("run_id", &spec.id);
-        r.push_json(&ev);
+        r.push_json(&serde_json::to_value(ev)?);
         provenance_cells(&mut r, &prov, started);
         events.push(r);
     }

@@ -1,10 +1,15 @@
 //! Run identity: a short hex id that is a pure function of what a run computes.
 //!
-//! The id hashes the canonical JSON of the resolved scene document (every table's keys sorted,
-//! so neither the order of keys in a file nor the order of axes in an experiment matters) and
-//! the repeat index. The scene file's path, the experiment's name and the code version are not
-//! part of it: moving a file or changing the code does not invalidate finished runs (the code
-//! version is recorded in the provenance columns instead).
+//! A simulated run's id hashes the canonical JSON of the resolved scene document (every
+//! table's keys sorted, so neither the order of keys in a file nor the order of axes in an
+//! experiment matters) and the repeat index. The scene file's path, the experiment's name and
+//! the code version are not part of it: moving a file or changing the code does not invalidate
+//! finished runs (the code version is recorded in the provenance columns instead).
+//!
+//! A replayed run computes from a trace, not from its scene alone: its id hashes the trace
+//! file's digest (and the cost file's, when the scene names one) with the resolved scene
+//! document (the traced scene with the run's balance keys) and the repeat index, under its own
+//! tag, so that it never equals the id of the simulated run of the same scene.
 
 use crate::util::text::canonical_json;
 use sha2::{Digest, Sha256};
@@ -19,10 +24,40 @@ pub fn run_id(scene_doc: &toml::Value, repeat: u32) -> String {
     h.update(b"dembal-run-v1\n");
     h.update(canonical_json(scene_doc).as_bytes());
     h.update(format!("\nrepeat={repeat}").as_bytes());
-    let digest = h.finalize();
-    let mut s = String::with_capacity(ID_LEN);
-    for b in digest.iter().take(ID_LEN / 2) {
+    hex(&h.finalize(), ID_LEN)
+}
+
+/// The id of the run that replays `scene_doc`'s balancing on the trace whose bytes hash to
+/// `trace_digest`, priced by the cost file whose bytes hash to `model_digest` (`None`: the
+/// committed default model, which is code like the simulator and versioned with it).
+pub fn replay_run_id(
+    trace_digest: &str,
+    model_digest: Option<&str>,
+    scene_doc: &toml::Value,
+    repeat: u32,
+) -> String {
+    let mut h = Sha256::new();
+    h.update(b"dembal-replay-v1\n");
+    h.update(format!("trace={trace_digest}\n").as_bytes());
+    if let Some(m) = model_digest {
+        h.update(format!("cost_model={m}\n").as_bytes());
+    }
+    h.update(canonical_json(scene_doc).as_bytes());
+    h.update(format!("\nrepeat={repeat}").as_bytes());
+    hex(&h.finalize(), ID_LEN)
+}
+
+/// SHA-256 of `bytes` in full hex.
+pub fn digest(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes), 64)
+}
+
+/// The first `len` hex digits of `bytes`.
+fn hex(bytes: &[u8], len: usize) -> String {
+    let mut s = String::with_capacity(len);
+    for b in bytes.iter().take(len.div_ceil(2)) {
         let _ = write!(s, "{b:02x}");
     }
+    s.truncate(len);
     s
 }

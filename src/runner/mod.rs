@@ -1,13 +1,15 @@
 //! The experiment runner: reads experiment files (`spec`), gives every run an id (`identity`),
 //! executes the runs with resume and progress (`exec`, with `util::progress`) and hands the records to
 //! `results` for the tables. It knows specs and files, never physics: a scene key is a dotted
-//! path that `config` validates, and a run is one call of `sim::run`.
+//! path that `config` validates, and a run is one call of `sim::run`, or of `replay::replay`
+//! for a scene that names a trace (`traced`).
 
 pub mod calibrate;
 pub mod exec;
 pub mod identity;
 pub mod slurm;
 pub mod spec;
+pub mod traced;
 
 pub use exec::{execute, run_planned, ExecOptions, ExecOutcome, SingleOutcome};
 pub use spec::{load, Experiment, Plan, RunSpec};

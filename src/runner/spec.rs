@@ -9,6 +9,8 @@
 //! seed_mode = "vary"                  # "vary": repeat r > 0 runs with seed + r; "fixed": same seed
 //! [scenes]                            # the `case` axis values, paths relative to this file
 //! packing = "scenes/packing-quick.toml"
+//! drum = { replay = "traces/drum.trace" }   # a trace (`dembal sim --trace`): replayed runs
+//! # drum = { replay = "...", cost_model = "cost.toml" }   (default: the committed model)
 //! [set]                               # scene keys applied to every run
 //! end_time = 0.02
 //! [[matrix]]
@@ -38,13 +40,21 @@
 //! - Combinations that resolve to the same scene (same id) run once.
 //! - `output` (default `results/<name>`) is relative to the current directory.
 //! - Every run's scene is loaded and validated by `plan` before anything runs.
+//! - A `replay` scene's runs call `replay::replay` on the trace instead of `sim::run`; its
+//!   scene is the traced one, and only `balance.*` keys (not `balance.cell_size`) may vary on
+//!   it: any other key from `[set]`, an axis or an include row is refused naming it, and so
+//!   are balancing times (`balance.every`, `balance.at`) that are not multiples of the trace's
+//!   interval. A replay has no seed: its repeats replay the same configuration (what differs
+//!   is the measured partitioner time). Its run id hashes the trace file (see `identity`).
 
-use super::identity::run_id;
+use super::identity::{replay_run_id, run_id};
+use super::traced::{refused_key, Traced};
 use crate::config::{self, overrides, ConfigError, Scene};
 use crate::util::text::canonical_json;
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// One assignment of values to dotted keys (a point of a matrix, or an exclude/include row).
 pub type Assignment = BTreeMap<String, toml::Value>;
@@ -60,8 +70,9 @@ struct RawExperiment {
     description: Option<String>,
     #[serde(default)]
     output: Option<String>,
+    /// A scene file's path, or `{ replay = "trace", cost_model = "file" }`.
     #[serde(default)]
-    scenes: BTreeMap<String, String>,
+    scenes: BTreeMap<String, toml::Value>,
     #[serde(default)]
     set: toml::Table,
     #[serde(default)]
@@ -116,6 +127,36 @@ pub struct Matrix {
     pub repeats: u32,
 }
 
+/// What a `[scenes]` entry names: a scene file to simulate, or a trace to replay.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SceneSource {
+    File(PathBuf),
+    Replay {
+        trace: PathBuf,
+        /// The cost model's file (`None`: the committed default model).
+        cost_model: Option<PathBuf>,
+    },
+}
+
+impl SceneSource {
+    /// The scene file, or the trace.
+    pub fn path(&self) -> &Path {
+        match self {
+            SceneSource::File(p) => p,
+            SceneSource::Replay { trace, .. } => trace,
+        }
+    }
+}
+
+/// How a run computes.
+#[derive(Clone, Debug)]
+pub enum RunKind {
+    /// `sim::run` of its scene.
+    Sim,
+    /// `replay::replay` of its scene's balancing on a trace (shared by every run of it).
+    Replay(Arc<Traced>),
+}
+
 /// A validated experiment file.
 #[derive(Clone, Debug)]
 pub struct Experiment {
@@ -123,8 +164,8 @@ pub struct Experiment {
     pub name: String,
     pub description: String,
     pub output: PathBuf,
-    /// Case name -> scene file (resolved against the experiment file's folder).
-    pub scenes: BTreeMap<String, PathBuf>,
+    /// Case name -> scene file or trace (resolved against the experiment file's folder).
+    pub scenes: BTreeMap<String, SceneSource>,
     /// Scene keys set for every run, before the matrix values.
     pub set: Assignment,
     pub seed_mode: SeedMode,
@@ -149,13 +190,16 @@ pub struct RunSpec {
     pub config_id: String,
     pub matrix: String,
     pub case: String,
+    /// The scene file, or the trace of a replayed run.
     pub scene_file: PathBuf,
     pub params: Assignment,
     pub repeat: u32,
     pub seed: u64,
-    /// The overrides, as `dembal sim SCENE --set ...` would take them.
+    /// The overrides, as `dembal sim SCENE --set ...` (or `dembal replay TRACE --set ...`)
+    /// would take them.
     pub sets: Vec<String>,
     pub scene: Scene,
+    pub kind: RunKind,
 }
 
 impl RunSpec {
@@ -174,8 +218,19 @@ impl RunSpec {
         s
     }
 
-    /// The equivalent single-run command line.
+    /// `"sim"` or `"replay"`: the runs table's `mode` column.
+    pub fn mode(&self) -> &'static str {
+        match self.kind {
+            RunKind::Sim => "sim",
+            RunKind::Replay(_) => "replay",
+        }
+    }
+
+    /// The equivalent single-run command line (`dembal sim ...` or `dembal replay ...`).
     pub fn sim_command(&self) -> String {
+        if let RunKind::Replay(t) = &self.kind {
+            return t.command(&self.sets);
+        }
         let mut s = format!("dembal sim {}", self.scene_file.display());
         for set in &self.sets {
             s.push_str(" --set '");
@@ -358,16 +413,8 @@ fn resolve(path: &Path, file: &str, raw: RawExperiment) -> Result<Experiment, Co
         ));
     }
     let mut scenes = BTreeMap::new();
-    for (case, p) in &raw.scenes {
-        let full = base.join(p);
-        if !full.is_file() {
-            return Err(err(
-                file,
-                format!("scenes.{case}"),
-                format!("no scene file at {}", full.display()),
-            ));
-        }
-        scenes.insert(case.clone(), full);
+    for (case, entry) in &raw.scenes {
+        scenes.insert(case.clone(), scene_source(file, base, case, entry)?);
     }
     let seed_mode = match raw.seed_mode.as_deref().unwrap_or("vary") {
         "vary" => SeedMode::Vary,
@@ -418,12 +465,69 @@ fn resolve(path: &Path, file: &str, raw: RawExperiment) -> Result<Experiment, Co
     })
 }
 
+/// One `[scenes]` entry: a path, or a table naming a trace (`replay`) and optionally a cost
+/// file (`cost_model`), paths relative to the experiment file.
+fn scene_source(
+    file: &str,
+    base: &Path,
+    case: &str,
+    entry: &toml::Value,
+) -> Result<SceneSource, ConfigError> {
+    let at = format!("scenes.{case}");
+    let existing = |key: &str, v: &toml::Value, what: &str| -> Result<PathBuf, ConfigError> {
+        let Some(p) = v.as_str() else {
+            return Err(err(
+                file,
+                key,
+                format!("{v}: give the {what}'s path as a string"),
+            ));
+        };
+        let full = base.join(p);
+        if !full.is_file() {
+            return Err(err(file, key, format!("no {what} at {}", full.display())));
+        }
+        Ok(full)
+    };
+    match entry {
+        toml::Value::String(_) => Ok(SceneSource::File(existing(&at, entry, "scene file")?)),
+        toml::Value::Table(t) => {
+            for k in t.keys() {
+                if k != "replay" && k != "cost_model" {
+                    return Err(err(
+                        file,
+                        format!("{at}.{k}"),
+                        "unknown key; allowed: replay, cost_model",
+                    ));
+                }
+            }
+            let Some(trace) = t.get("replay") else {
+                return Err(err(
+                    file,
+                    at,
+                    "a scene table names a trace: { replay = \"path/to/run.trace\" }",
+                ));
+            };
+            let trace = existing(&format!("{at}.replay"), trace, "trace")?;
+            let cost_model = t
+                .get("cost_model")
+                .map(|v| existing(&format!("{at}.cost_model"), v, "cost file"))
+                .transpose()?;
+            Ok(SceneSource::Replay { trace, cost_model })
+        }
+        other => Err(err(
+            file,
+            at,
+            format!("{other}: give a scene file's path, or {{ replay = \"path/to/run.trace\" }}"),
+        )),
+    }
+}
+
 fn resolve_matrix(
     file: &str,
     i: usize,
     m: RawMatrix,
     repeats: u32,
-    scenes: &BTreeMap<String, PathBuf>,
+    scenes: &BTreeMap<String, SceneSource>,
 ) -> Result<Matrix, ConfigError> {
     let at = format!("matrix.{i}");
     let check_case = |key: &str, v: &toml::Value| -> Result<(), ConfigError> {
@@ -657,6 +761,7 @@ impl Experiment {
     pub fn plan(&self) -> Result<Plan, ConfigError> {
         let exp_file = self.file.display().to_string();
         let mut texts: HashMap<String, String> = HashMap::new();
+        let mut traces = Traces::new();
         let mut runs = Vec::new();
         let mut ids = HashSet::new();
         let mut duplicates = 0;
@@ -667,7 +772,18 @@ impl Experiment {
                     param_keys.push(k.clone());
                 }
             }
-            let spec = self.resolve_run(&exp_file, &mut texts, planned)?;
+            let spec = match &self.scenes[&planned.case] {
+                SceneSource::File(f) => self.resolve_run(&exp_file, f, &mut texts, planned)?,
+                SceneSource::Replay { trace, cost_model } => {
+                    let key = (trace.clone(), cost_model.clone());
+                    if !traces.contains_key(&key) {
+                        let t = Traced::load(trace, cost_model.as_deref())
+                            .map_err(|e| wrap_err(&exp_file, &planned, e))?;
+                        traces.insert(key.clone(), Arc::new(t));
+                    }
+                    self.resolve_replay(&exp_file, &traces[&key], planned)?
+                }
+            };
             if ids.insert(spec.id.clone()) {
                 runs.push(spec);
             } else {
@@ -684,10 +800,11 @@ impl Experiment {
     fn resolve_run(
         &self,
         exp_file: &str,
+        scene_file: &Path,
         texts: &mut HashMap<String, String>,
         planned: PlannedRun,
     ) -> Result<RunSpec, ConfigError> {
-        let scene_file = self.scenes[&planned.case].clone();
+        let scene_file = scene_file.to_path_buf();
         let scene_name = scene_file.display().to_string();
         if !texts.contains_key(&scene_name) {
             let text = std::fs::read_to_string(&scene_file)
@@ -695,26 +812,8 @@ impl Experiment {
             texts.insert(scene_name.clone(), text);
         }
         let text = &texts[&scene_name];
-        let mut merged = self.set.clone();
-        for (k, v) in &planned.params {
-            merged.insert(k.clone(), v.clone());
-        }
-        let mut sets: Vec<String> = merged.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        let label = {
-            let mut l = format!("case={}", planned.case);
-            for (k, v) in &planned.params {
-                l.push_str(&format!(" {k}={}", short_value(v)));
-            }
-            l
-        };
-        let wrap = |e: ConfigError| ConfigError {
-            file: format!(
-                "{exp_file}: matrix {} run [{label}]: {}",
-                planned.matrix, e.file
-            ),
-            key: e.key,
-            message: e.message,
-        };
+        let mut sets = self.sets_of(&planned);
+        let wrap = |e: ConfigError| wrap_err(exp_file, &planned, e);
         let scene0 = config::scene::parse_scene(&scene_name, text, &sets).map_err(wrap)?;
         let config_id = run_id(&scene0.doc, 0);
         let scene = if planned.repeat == 0 || self.seed_mode == SeedMode::Fixed {
@@ -737,7 +836,77 @@ impl Experiment {
             seed: scene.seed,
             sets,
             scene,
+            kind: RunKind::Sim,
         })
+    }
+
+    /// `[set]` then the run's matrix values, as `--set key=value` overrides.
+    fn sets_of(&self, planned: &PlannedRun) -> Vec<String> {
+        let mut merged = self.set.clone();
+        for (k, v) in &planned.params {
+            merged.insert(k.clone(), v.clone());
+        }
+        merged.iter().map(|(k, v)| format!("{k}={v}")).collect()
+    }
+
+    /// A run of a replay scene: only balance keys, balancing times on the trace's interval
+    /// ends, no seed (see the module docs).
+    fn resolve_replay(
+        &self,
+        exp_file: &str,
+        traced: &Arc<Traced>,
+        planned: PlannedRun,
+    ) -> Result<RunSpec, ConfigError> {
+        let wrap = |e: ConfigError| wrap_err(exp_file, &planned, e);
+        let trace_file = traced.file.display().to_string();
+        for key in self.set.keys().chain(planned.params.keys()) {
+            if let Some(why) = refused_key(key) {
+                return Err(wrap(err(&trace_file, key.clone(), why)));
+            }
+        }
+        let sets = self.sets_of(&planned);
+        let scene = traced.scene(&sets).map_err(wrap)?;
+        traced.check_schedule(&scene.balance).map_err(wrap)?;
+        let id = |repeat| {
+            replay_run_id(
+                &traced.digest,
+                traced.model_digest.as_deref(),
+                &scene.doc,
+                repeat,
+            )
+        };
+        Ok(RunSpec {
+            id: id(planned.repeat),
+            config_id: id(0),
+            matrix: planned.matrix,
+            case: planned.case,
+            scene_file: traced.file.clone(),
+            params: planned.params,
+            repeat: planned.repeat,
+            seed: scene.seed,
+            sets,
+            scene,
+            kind: RunKind::Replay(traced.clone()),
+        })
+    }
+}
+
+/// The traces of a plan by (trace, cost file): each read once.
+type Traces = HashMap<(PathBuf, Option<PathBuf>), Arc<Traced>>;
+
+/// A scene's error as one of the experiment's: which matrix and run it came from.
+fn wrap_err(exp_file: &str, planned: &PlannedRun, e: ConfigError) -> ConfigError {
+    let mut label = format!("case={}", planned.case);
+    for (k, v) in &planned.params {
+        label.push_str(&format!(" {k}={}", short_value(v)));
+    }
+    ConfigError {
+        file: format!(
+            "{exp_file}: matrix {} run [{label}]: {}",
+            planned.matrix, e.file
+        ),
+        key: e.key,
+        message: e.message,
     }
 }
 
