@@ -69,6 +69,11 @@ pub const MOVED_CELLS: &str = "moved_cells";
 pub const PARTITION_S: &str = "partition_s";
 pub const MIGRATION_S: &str = "migration_s";
 pub const REBUILD_S: &str = "rebuild_s";
+pub const REBUILT_PARTICLES: &str = "rebuilt_particles";
+pub const MIGRANTS_MAX: &str = "migrants_max";
+pub const REBUILT_MAX: &str = "rebuilt_max";
+/// The cost model's price of one rebalance.
+pub const COUNTED_S: &str = "counted_s";
 /// The three parts of one rebalance's cost, in the order they happen.
 pub const LB_COST_PARTS: [&str; 3] = [PARTITION_S, MIGRATION_S, REBUILD_S];
 

@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! results/<experiment>/
-//!   parts/<run id>/steps.parquet      written first
+//!   parts/<run id>/steps.parquet      written first (simulated runs only)
 //!   parts/<run id>/lb_events.parquet
 //!   parts/<run id>/runs.parquet       written last: its presence marks the run finished
 //!   failed/<run id>.json              a run that failed (error, parameters); retried next time
@@ -44,6 +44,10 @@ pub fn lb_event_schema() -> Vec<(&'static str, DataType)> {
         (c::PARTITION_S, DataType::Float64),
         (c::MIGRATION_S, DataType::Float64),
         (c::REBUILD_S, DataType::Float64),
+        (c::REBUILT_PARTICLES, DataType::Int64),
+        (c::MIGRANTS_MAX, DataType::Int64),
+        (c::REBUILT_MAX, DataType::Int64),
+        (c::COUNTED_S, DataType::Float64),
         (c::GIT_COMMIT, DataType::String),
         (c::GIT_DIRTY, DataType::Boolean),
         (c::HOST, DataType::String),
@@ -284,17 +288,41 @@ pub fn frame(rows: &[Row], fixed: &[(&str, DataType)]) -> PolarsResult<DataFrame
     DataFrame::new(rows.len(), columns)
 }
 
-/// Writes a frame as Parquet under a temporary name, then renames it into place.
+/// Writes a frame as Parquet (zstd, polars' default) under a temporary name, then renames it
+/// into place.
 pub fn write_parquet(path: &Path, df: &mut DataFrame) -> anyhow::Result<()> {
     let mut buf = Vec::new();
     ParquetWriter::new(&mut buf).finish(df)?;
     atomic_write(path, &buf).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
 }
 
+/// Writes a part file like [`write_parquet`], but uncompressed and on the calling thread: a
+/// part holds one run's few rows, is read once by the merge, and a sweep of short runs writes
+/// thousands of them, where a compressor set up per column and a hand-off to polars' thread
+/// pool cost more than the run's bytes (the merged tables are compressed).
+fn write_part(path: &Path, df: &mut DataFrame) -> anyhow::Result<()> {
+    let mut buf = Vec::new();
+    ParquetWriter::new(&mut buf)
+        .with_compression(ParquetCompression::Uncompressed)
+        .set_parallel(false)
+        .finish(df)?;
+    atomic_write(path, &buf).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+}
+
 pub fn read_parquet(path: &Path) -> anyhow::Result<DataFrame> {
+    read_with(path, ParallelStrategy::Auto)
+}
+
+/// Reads a part file on the calling thread (a handful of rows: nothing to share out).
+fn read_part(path: &Path) -> anyhow::Result<DataFrame> {
+    read_with(path, ParallelStrategy::None)
+}
+
+fn read_with(path: &Path, parallel: ParallelStrategy) -> anyhow::Result<DataFrame> {
     let f = std::fs::File::open(path)
         .map_err(|e| anyhow::anyhow!("opening {}: {e}", path.display()))?;
     ParquetReader::new(f)
+        .read_parallel(parallel)
         .finish()
         .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))
 }
@@ -309,19 +337,22 @@ pub fn part_finished(dir: &Path, id: &str) -> bool {
     part_dir(dir, id).join("runs.parquet").is_file()
 }
 
-/// Writes one run's part files: `frames` in [`TABLES`] order, the runs part last.
+/// Writes one run's part files in [`TABLES`] order, the runs part last. A run without a
+/// steps series (a replay) writes no steps part: each file costs a write and a sync.
 pub fn write_parts(
     dir: &Path,
     id: &str,
-    steps: &mut DataFrame,
+    steps: Option<&mut DataFrame>,
     lb_events: &mut DataFrame,
     runs: &mut DataFrame,
 ) -> anyhow::Result<()> {
     let pd = part_dir(dir, id);
     std::fs::create_dir_all(&pd)?;
-    write_parquet(&pd.join("steps.parquet"), steps)?;
-    write_parquet(&pd.join("lb_events.parquet"), lb_events)?;
-    write_parquet(&pd.join("runs.parquet"), runs)
+    if let Some(steps) = steps {
+        write_part(&pd.join("steps.parquet"), steps)?;
+    }
+    write_part(&pd.join("lb_events.parquet"), lb_events)?;
+    write_part(&pd.join("runs.parquet"), runs)
 }
 
 /// Removes what an interrupted run left behind: temporary files, and part folders without
@@ -423,7 +454,7 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
         for id in &ids {
             let p = part_dir(dir, id).join(format!("{table}.parquet"));
             if p.is_file() {
-                frames.push(read_parquet(&p)?);
+                frames.push(read_part(&p)?);
             }
         }
         // Empty parts add nothing but their columns; keep them only if all are empty.

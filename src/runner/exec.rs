@@ -59,7 +59,7 @@ impl ExecOutcome {
 
 /// What a run produced: a simulation's records, or a replay's.
 enum Output {
-    Sim(SimOutcome),
+    Sim(Box<SimOutcome>),
     Replay(ReplayOutcome),
 }
 
@@ -249,7 +249,7 @@ fn run_one(
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &spec.kind {
         RunKind::Sim => sim::run(&spec.scene, &opts)
-            .map(Output::Sim)
+            .map(|o| Output::Sim(Box::new(o)))
             .map_err(|e| e.to_string()),
         RunKind::Replay(t) => t
             .run(&spec.scene.balance)
@@ -380,10 +380,19 @@ fn write_run(
     } else {
         Vec::new()
     };
-    let mut steps = frame(&steps, &[])?;
+    let mut steps = match out {
+        Output::Sim(_) => Some(frame(&steps, &[])?),
+        Output::Replay(_) => None,
+    };
     let mut events = frame(&events, &lb_fixed)?;
     let mut runs = frame(&[run], &[])?;
-    tables::write_parts(&exp.output, &spec.id, &mut steps, &mut events, &mut runs)
+    tables::write_parts(
+        &exp.output,
+        &spec.id,
+        steps.as_mut(),
+        &mut events,
+        &mut runs,
+    )
 }
 
 /// `manifest.json`: the runs of this plan (id, parameters, command), for people and scripts.
