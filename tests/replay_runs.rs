@@ -241,6 +241,28 @@ fn replay_ids_follow_the_trace_bytes_and_the_balance_keys() {
     let changed: Vec<&str> = plan.runs.iter().map(|r| r.id.as_str()).collect();
     assert!(changed.iter().all(|id| !before.values().any(|b| b == id)));
 
+    // A cost file: its bytes are part of the replay ids (the sweep is priced by it).
+    let cost = d.path().join("cost.toml");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cost/default.toml"),
+        &cost,
+    )
+    .unwrap();
+    let priced = spec::load(&path, &["scenes.bed.cost_model=\"cost.toml\"".into()])
+        .unwrap()
+        .plan()
+        .unwrap();
+    let replayed: Vec<&dembal::runner::RunSpec> = priced
+        .runs
+        .iter()
+        .filter(|r| matches!(r.kind, RunKind::Replay(_)))
+        .collect();
+    assert_eq!(replayed.len(), REPLAYS);
+    assert!(replayed
+        .iter()
+        .all(|r| !before.values().any(|b| *b == r.id)));
+    assert!(replayed[0].sim_command().contains("--cost-model"));
+
     // The same header and the same size, one count apart: every replay id changes, the
     // simulated run's stays.
     let file = d.path().join("bed.trace");

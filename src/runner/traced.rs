@@ -67,9 +67,12 @@ impl Traced {
         let scene_text = toml::to_string(&doc).map_err(|e| err(file, "", e.to_string()))?;
         let (model, model_digest) = match cost_model {
             Some(p) => {
-                let bytes =
-                    std::fs::read(p).map_err(|e| err(p, "", format!("cannot read: {e}")))?;
-                (CostModel::load(p)?, Some(super::identity::digest(&bytes)))
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| err(p, "", format!("cannot read: {e}")))?;
+                (
+                    CostModel::parse(&p.display().to_string(), &text)?,
+                    Some(super::identity::digest(text.as_bytes())),
+                )
             }
             None => (CostModel::default_model(), None),
         };
