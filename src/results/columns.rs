@@ -18,6 +18,8 @@ pub const HOST: &str = "host";
 pub const CPU: &str = "cpu";
 pub const DEMBAL_VERSION: &str = "dembal_version";
 pub const STARTED_UTC: &str = "started_utc";
+/// How the run computed: `sim` (simulated) or `replay` (replayed on a trace).
+pub const MODE: &str = "mode";
 
 // Parameter columns (dotted scene keys, dots as underscores).
 pub const BALANCE_PARTITIONER: &str = "balance_partitioner";
@@ -40,6 +42,8 @@ pub const RANKS: &str = "ranks";
 /// The summary's partitioner (`balance_partitioner` is the parameter).
 pub const PARTITIONER: &str = "partitioner";
 pub const MODELLED_PARALLEL_S: &str = "modelled_parallel_s";
+/// The cost model's parallel time (simulated and replayed runs both have it).
+pub const COUNTED_PARALLEL_S: &str = "counted_parallel_s";
 pub const WALL_S: &str = "wall_s";
 pub const SIMULATED_TIME: &str = "simulated_time";
 pub const PARTICLE_STEPS_PER_S: &str = "particle_steps_per_s";
@@ -65,6 +69,11 @@ pub const MOVED_CELLS: &str = "moved_cells";
 pub const PARTITION_S: &str = "partition_s";
 pub const MIGRATION_S: &str = "migration_s";
 pub const REBUILD_S: &str = "rebuild_s";
+pub const REBUILT_PARTICLES: &str = "rebuilt_particles";
+pub const MIGRANTS_MAX: &str = "migrants_max";
+pub const REBUILT_MAX: &str = "rebuilt_max";
+/// The cost model's price of one rebalance.
+pub const COUNTED_S: &str = "counted_s";
 /// The three parts of one rebalance's cost, in the order they happen.
 pub const LB_COST_PARTS: [&str; 3] = [PARTITION_S, MIGRATION_S, REBUILD_S];
 

@@ -127,10 +127,15 @@ pub fn param_columns(df: &DataFrame) -> Vec<String> {
     ordered
 }
 
-/// The time a runs table is compared by: the modelled parallel time when the table has it
-/// (what R ranks would take), else the wall time of the process.
+/// The time a runs table is compared by: the counted parallel time when every run has it
+/// (deterministic: the cost model's price of each rank's counted work, what a replay gives
+/// too), else the modelled parallel time when the table has it (measured: older tables), else
+/// the wall time of the process. The report says which it used.
 pub fn time_column(df: &DataFrame) -> &'static str {
-    if has(df, c::MODELLED_PARALLEL_S) {
+    let complete = |name: &str| df.column(name).is_ok_and(|col| col.null_count() == 0);
+    if complete(c::COUNTED_PARALLEL_S) {
+        c::COUNTED_PARALLEL_S
+    } else if has(df, c::MODELLED_PARALLEL_S) {
         c::MODELLED_PARALLEL_S
     } else {
         c::WALL_S
