@@ -140,14 +140,11 @@ fn a_matrix_over_a_trace_replays_into_the_tables() {
         "lb_partition_measured_s",
         "replay_wall_s",
         "run_wall_s",
-        "git_commit",
-        "git_dirty",
-        "host",
-        "cpu",
-        "dembal_version",
-        "started_utc",
         "finished_utc",
-    ] {
+    ]
+    .iter()
+    .chain(crate::runner::PROVENANCE)
+    {
         assert!(
             runs.column(col).is_ok(),
             "runs has no column {col}: {:?}",

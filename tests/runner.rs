@@ -275,6 +275,16 @@ fn bad_experiment_files_name_the_key() {
 }
 
 /// The table `dir/NAME.parquet`, which must have every one of `columns`.
+/// The provenance columns every row carries.
+pub(crate) const PROVENANCE: &[&str] = &[
+    "git_commit",
+    "git_dirty",
+    "host",
+    "cpu",
+    "dembal_version",
+    "started_utc",
+];
+
 fn table_with(dir: &Path, name: &str, columns: &[&str]) -> polars::prelude::DataFrame {
     let path = dir.join(format!("{name}.parquet"));
     let df = dembal::results::tables::read_parquet(&path).unwrap();
@@ -531,13 +541,10 @@ fn tables_report_and_dry_run() {
             "params",
             "wall_s",
             "particles",
-            "git_commit",
-            "git_dirty",
-            "host",
-            "cpu",
-            "dembal_version",
-            "started_utc",
-        ],
+        ]
+        .into_iter()
+        .chain(PROVENANCE.iter().copied())
+        .collect::<Vec<_>>(),
     );
     assert!(runs
         .get_column_names()

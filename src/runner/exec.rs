@@ -358,23 +358,32 @@ fn write_run(
     provenance_cells(&mut run, &prov, started);
     run.str("finished_utc", utc_now());
 
-    let mut steps = Vec::with_capacity(out.steps().len());
-    for rec in out.steps() {
-        let mut r = Row::default();
-        r.str("run_id", &spec.id);
-        r.push_json(&serde_json::to_value(rec)?);
-        provenance_cells(&mut r, &prov, started);
-        steps.push(r);
-    }
-    let mut events = Vec::new();
-    // Flattened like every record, so a new field of `LbEvent` becomes a column by itself.
-    for ev in out.lb_events() {
-        let mut r = Row::default();
-        r.str("run_id", &spec.id);
-        r.push_json(&serde_json::to_value(ev)?);
-        provenance_cells(&mut r, &prov, started);
-        events.push(r);
-    }
+    // One row per record, flattened like every record (a new field of `StepRecord` or
+    // `LbEvent` becomes a column by itself), with the run id and the provenance.
+    let rows = |records: Vec<serde_json::Value>| -> Vec<Row> {
+        records
+            .into_iter()
+            .map(|v| {
+                let mut r = Row::default();
+                r.str("run_id", &spec.id);
+                r.push_json(&v);
+                provenance_cells(&mut r, &prov, started);
+                r
+            })
+            .collect()
+    };
+    let steps = rows(
+        out.steps()
+            .iter()
+            .map(serde_json::to_value)
+            .collect::<Result<_, _>>()?,
+    );
+    let events = rows(
+        out.lb_events()
+            .iter()
+            .map(serde_json::to_value)
+            .collect::<Result<_, _>>()?,
+    );
     let lb_fixed = if events.is_empty() {
         lb_event_schema()
     } else {
