@@ -53,6 +53,9 @@ pub struct ReplaySummary {
     pub lb_partition_measured_s: f64,
     /// Sum over intervals of the slowest over the mean rank's modelled seconds.
     pub imbalance_mean: f64,
+    /// The same (a replay's imbalance is the counted one), under the name of `dembal sim`'s
+    /// counted figure, so tables mixing both compare like with like.
+    pub counted_imbalance_mean: f64,
     /// The largest interval's slowest over mean.
     pub imbalance_max: f64,
     pub migrated_particles: u64,
@@ -281,6 +284,7 @@ pub fn replay(
         lb_time_s: counted_lb,
         lb_partition_measured_s: measured_partition,
         imbalance_mean: if mean > 0.0 { slowest / mean } else { 1.0 },
+        counted_imbalance_mean: if mean > 0.0 { slowest / mean } else { 1.0 },
         imbalance_max: imb_max,
         migrated_particles: migrated,
         replay_wall_s: start.elapsed().as_secs_f64(),

@@ -44,6 +44,8 @@ pub const PARTITIONER: &str = "partitioner";
 pub const MODELLED_PARALLEL_S: &str = "modelled_parallel_s";
 /// The cost model's parallel time (simulated and replayed runs both have it).
 pub const COUNTED_PARALLEL_S: &str = "counted_parallel_s";
+pub const COUNTED_LB_S: &str = "counted_lb_s";
+pub const COUNTED_IMBALANCE_MEAN: &str = "counted_imbalance_mean";
 pub const WALL_S: &str = "wall_s";
 pub const SIMULATED_TIME: &str = "simulated_time";
 pub const PARTICLE_STEPS_PER_S: &str = "particle_steps_per_s";

@@ -298,6 +298,13 @@ pub fn summary(runs: &DataFrame, keys: &[String], time: &str) -> anyhow::Result<
     if has_scheme {
         out_cols.push(c::SPEEDUP.into());
     }
+    // The balancing time and mean imbalance of the same kind as the time compared by: the
+    // modelled (counted) ones beside the counted time, the measured ones otherwise.
+    let (lb_time, imbalance_mean) = if time == c::COUNTED_PARALLEL_S {
+        (c::COUNTED_LB_S, c::COUNTED_IMBALANCE_MEAN)
+    } else {
+        (c::LB_TIME_S, c::IMBALANCE_MEAN)
+    };
     // Per-run figures over the repeats, each when the table has its column.
     let mut per_run: Vec<(&str, &str, Expr)> = vec![
         (
@@ -305,15 +312,11 @@ pub fn summary(runs: &DataFrame, keys: &[String], time: &str) -> anyhow::Result<
             c::LB_COUNT,
             col(c::LB_COUNT).cast(DataType::Float64).mean(),
         ),
+        (lb_time, c::LB_SHARE, (col(lb_time) / col(time)).mean()),
         (
-            c::LB_TIME_S,
-            c::LB_SHARE,
-            (col(c::LB_TIME_S) / col(time)).mean(),
-        ),
-        (
+            imbalance_mean,
             c::IMBALANCE_MEAN,
-            c::IMBALANCE_MEAN,
-            col(c::IMBALANCE_MEAN).mean(),
+            col(imbalance_mean).mean(),
         ),
         (
             c::IMBALANCE_MAX,
