@@ -339,3 +339,67 @@ fn a_replay_scene_refuses_what_would_be_another_trajectory() {
     let e = plan_err(&path, &["scenes.bed.replay=\"x.trace\""]);
     assert!(e.to_string().contains("not a dembal trace"), "{e}");
 }
+
+/// Replays sharing a cut cache (what a plan's runs do) give every figure and every event of
+/// replays without one, bit for bit, whatever order they run in; and the cache is used: the
+/// unit-weight start and the rebalances at shared check times are computed once.
+#[test]
+fn shared_cuts_change_no_figure() {
+    use dembal::balance::cuts::CutCache;
+    use std::sync::Arc;
+    let (d, _) = setup();
+    let t = dembal::trace::file::read(&d.path().join("bed.trace")).unwrap();
+    let model = CostModel::default_model();
+    let cuts = Arc::new(CutCache::default());
+    let mut configs = Vec::new();
+    for p in partitioners::NAMES {
+        for scheme in ["dynamic", "frequent", "once", "none"] {
+            for weight in ["linear", "quadratic"] {
+                configs.push(sets(&[
+                    &format!("balance.partitioner=\"{p}\""),
+                    &format!("balance.scheme=\"{scheme}\""),
+                    &format!("balance.weight=\"{weight}\""),
+                    "balance.ranks=4",
+                    "balance.every=0.002",
+                    "balance.at=0.004",
+                    "balance.threshold=0.1",
+                ]));
+            }
+        }
+    }
+    let mut rebalances = 0;
+    for s in &configs {
+        let scene = dembal::replay::scene_of(&t, "bed.trace", s).unwrap();
+        let plain = dembal::replay::replay(&t, &scene.balance, &model).unwrap();
+        let shared =
+            dembal::replay::replay_with_cuts(&t, &scene.balance, &model, Some(&cuts)).unwrap();
+        let (a, b) = (&plain.summary, &shared.summary);
+        assert_eq!(
+            a.counted_parallel_s.to_bits(),
+            b.counted_parallel_s.to_bits(),
+            "{s:?}"
+        );
+        assert_eq!(a.imbalance_max.to_bits(), b.imbalance_max.to_bits());
+        assert_eq!(a.migrated_particles, b.migrated_particles);
+        assert_eq!(a.lb_count, b.lb_count, "{s:?}");
+        for (x, y) in plain.lb_events.iter().zip(&shared.lb_events) {
+            assert_eq!((x.step, x.moved_cells), (y.step, y.moved_cells), "{s:?}");
+            assert_eq!(x.imbalance_after.to_bits(), y.imbalance_after.to_bits());
+            assert_eq!(x.counted_s.to_bits(), y.counted_s.to_bits());
+        }
+        rebalances += a.lb_count;
+    }
+    let st = cuts.stats();
+    // One start per partitioner, the rest shared: "once" at 4 ms and dynamic's rebalances fall
+    // on frequent's check times with the same weights.
+    assert!(rebalances > 20, "too few rebalances to test: {rebalances}");
+    assert!(
+        st.hits as usize >= configs.len() - partitioners::NAMES.len(),
+        "{st:?}"
+    );
+    assert_eq!(
+        st.hits + st.misses,
+        (configs.len() + rebalances) as u64,
+        "{st:?}"
+    );
+}

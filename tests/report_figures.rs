@@ -180,22 +180,31 @@ fn every_figure_the_data_supports_is_drawn_and_embedded() {
     std::fs::write(dir.join("figures/mine.png"), b"x").unwrap();
     let md = report(dir).unwrap();
     keep(dir, "synthetic");
-    let expected = [
-        "time_vs_alpha_packing_rcb.png",
-        "time_vs_alpha_packing_sfc-hilbert.png",
-        "lb_cost_vs_particles_packing.png",
-        "lb_cost_vs_ranks_packing.png",
-        "time_split_vs_frequency_packing_rcb.png",
-        "time_split_vs_frequency_packing_sfc-hilbert.png",
-        "time_by_scheme_packing_r2.png",
-        "time_by_scheme_packing_r4.png",
-        "time_by_scheme_packing_r8.png",
-        "imbalance_packing_none.png",
-        "imbalance_packing_once.png",
-        "imbalance_packing_frequent.png",
-        "imbalance_packing_dynamic.png",
-    ];
-    for f in expected {
+    // Times against alpha and against frequency: one panel per partitioner and rank count
+    // (a time at 8 ranks and one at 2 are not averaged together).
+    let mut expected: Vec<String> = Vec::new();
+    for fig in ["time_vs_alpha", "time_split_vs_frequency"] {
+        for p in ["rcb", "sfc-hilbert"] {
+            for r in [2, 4, 8] {
+                expected.push(format!("{fig}_packing_{p}_r{r}.png"));
+            }
+        }
+    }
+    expected.extend(
+        [
+            "lb_cost_vs_particles_packing.png",
+            "lb_cost_vs_ranks_packing.png",
+            "time_by_scheme_packing_r2.png",
+            "time_by_scheme_packing_r4.png",
+            "time_by_scheme_packing_r8.png",
+            "imbalance_packing_none.png",
+            "imbalance_packing_once.png",
+            "imbalance_packing_frequent.png",
+            "imbalance_packing_dynamic.png",
+        ]
+        .map(String::from),
+    );
+    for f in &expected {
         check_png(&dir.join("figures").join(f));
         assert!(
             md.contains(&format!("](figures/{f})")),

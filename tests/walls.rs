@@ -758,6 +758,35 @@ fn case_presets_are_valid_scenes() {
 }
 
 #[test]
+fn paper_scale_presets_keep_the_papers_particles() {
+    // The scenes traced for the paper-scale studies (results/paper-scale/README.md) resolve,
+    // with the paper's particle diameters (cases.md Table 1), the planned particle counts, and
+    // background cells coarser than the neighbour cutoff.
+    use dembal::cases::CaseKind;
+    use dembal::config::scene::load_scene;
+    for (name, case, d, n) in [
+        ("drum-28k", CaseKind::Drum, 0.003, 28_260),
+        ("silo-20k", CaseKind::Silo, 0.005833, 20_000),
+        ("vblender-40k", CaseKind::Vblender, 0.0015, 40_000),
+    ] {
+        let path = format!(
+            "{}/experiments/scenes/{name}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let sc = load_scene(std::path::Path::new(&path), &[]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(sc.case, case, "{name}");
+        let count: usize = sc.insertion.iter().map(|p| p.count).sum();
+        assert_eq!(count, n, "{name}");
+        assert!(
+            sc.insertion.iter().all(|p| p.radius == (d / 2.0, d / 2.0)),
+            "{name}"
+        );
+        let cutoff = 2.0 * sc.phys.max_radius + sc.phys.skin;
+        assert!(sc.balance.cell_size > 1.5 * cutoff, "{name}");
+    }
+}
+
+#[test]
 fn a_particle_leaving_a_decomposed_run_is_removed_and_counted() {
     // Two ranks; one of three particles falls past the floor's edge out of the domain: the run
     // finishes with two particles and reports one removed.

@@ -14,9 +14,13 @@
 //! the sum of its cells' weights; the dynamic scheme rebalances when
 //! L_max - L_min > threshold * L_avg.
 
+pub mod cuts;
+
 use crate::util::choice::{impl_choice, Choice};
+use cuts::{Cut, CutCache};
 use partitioners::{grid, CsrGraph, PartitionError, PartitionInfo, Partitioner, Problem};
 use serde::Serialize;
+use std::sync::Arc;
 
 /// How a cell's particle count becomes a weight.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -243,6 +247,8 @@ pub struct Balancer {
     graph: Option<CsrGraph>,
     at_step: u64,
     every_steps: u64,
+    /// Cuts shared with other balancers of the same grid (replays of one trace).
+    cuts: Option<Arc<CutCache>>,
 }
 
 impl Balancer {
@@ -285,7 +291,15 @@ impl Balancer {
             graph,
             at_step,
             every_steps,
+            cuts: None,
         })
+    }
+
+    /// The same balancer taking its cuts from `cuts` when another balancer of the same grid
+    /// computed them already (`cuts` module doc). The assignments are the same as without.
+    pub fn with_cuts(mut self, cuts: Arc<CutCache>) -> Self {
+        self.cuts = Some(cuts);
+        self
     }
 
     pub fn partitioner_name(&self) -> &'static str {
@@ -384,6 +398,40 @@ impl Balancer {
     /// Partitions the cells by `weights`; with `previous`, parts are relabelled to overlap it
     /// (so a rebalance migrates as little as possible).
     pub fn partition(
+        &self,
+        weights: &[f64],
+        previous: Option<&[u32]>,
+    ) -> Result<(Vec<u32>, PartitionInfo), PartitionError> {
+        let Some(cache) = &self.cuts else {
+            return self.cut(weights, previous);
+        };
+        // The cut before relabelling is what other callers can share; the relabelling to
+        // `previous` is the same call the partitioner's own frame makes after its cut.
+        let key = CutCache::key(self.partitioner.name(), self.ranks, weights);
+        let start = std::time::Instant::now();
+        let cut = match cache.get(&key) {
+            Some(cut) => cut,
+            None => {
+                let (parts, info) = self.cut(weights, None)?;
+                let cut = Arc::new(Cut { parts, info });
+                cache.put(key, cut.clone());
+                cut
+            }
+        };
+        let mut info = cut.info.clone();
+        let mut out = cut.parts.clone();
+        if let Some(p) = previous.filter(|_| self.ranks > 1) {
+            partitioners::quality::renumber_to_match(p, &mut out, self.ranks, weights)?;
+            info.renumbered = true;
+        }
+        // The cut's measured time (this call's, or the call's that computed it) and the
+        // lookup and relabelling of this call.
+        info.elapsed = cut.info.elapsed + start.elapsed();
+        Ok((out, info))
+    }
+
+    /// The partitioner's own call: the cut, relabelled to overlap `previous` when given.
+    fn cut(
         &self,
         weights: &[f64],
         previous: Option<&[u32]>,

@@ -22,6 +22,7 @@
 //! step: on packing-quick, 20 configurations at 8 to 64 ranks replay within 0.25 % of their
 //! live counted times.
 
+use crate::balance::cuts::CutCache;
 use crate::balance::{imbalance, Balancer, Costs, LbEvent, WeightModel};
 use crate::config::scene::Balance;
 use crate::cost::{CostModel, Counts, Feature, Stage};
@@ -30,6 +31,7 @@ use crate::dem::V3;
 use crate::domain::Decomposition;
 use crate::trace::{Interval, Trace};
 use serde::Serialize;
+use std::sync::Arc;
 
 /// The figures of one replayed configuration (the counted fields of `dembal sim`'s summary).
 #[derive(Clone, Debug, Serialize)]
@@ -161,10 +163,22 @@ pub fn replay(
     balance: &Balance,
     model: &CostModel,
 ) -> Result<ReplayOutcome, String> {
+    replay_with_cuts(trace, balance, model, None)
+}
+
+/// [`replay`], taking the partitioner's cuts from `cuts` where another replay of the same
+/// trace computed them (`balance::cuts`): the same figures, in less time when many
+/// configurations share weights (a sweep). The cache must serve one trace's grid only.
+pub fn replay_with_cuts(
+    trace: &Trace,
+    balance: &Balance,
+    model: &CostModel,
+    cuts: Option<&Arc<CutCache>>,
+) -> Result<ReplayOutcome, String> {
     let start = std::time::Instant::now();
     let h = &trace.header;
     let grid = trace_grid(trace);
-    let balancer = Balancer::new(
+    let mut balancer = Balancer::new(
         balance.scheme,
         balance.weights,
         &balance.partitioner,
@@ -175,6 +189,9 @@ pub fn replay(
         h.dt,
     )
     .map_err(|e| e.to_string())?;
+    if let Some(c) = cuts {
+        balancer = balancer.with_cuts(c.clone());
+    }
     // Every step the scheme is due at must close an interval of the trace: the trace holds
     // what happened up to its interval ends and nothing in between.
     let ends: std::collections::BTreeSet<u64> = trace.intervals.iter().map(|i| i.last).collect();

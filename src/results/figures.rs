@@ -266,17 +266,28 @@ fn alpha_beta(r: &Runs, out: &mut Out) {
         .partitioner_col()
         .filter(|col| r.varies(col))
         .map(|col| r.text(col));
+    // Times at different rank counts differ by the rank count itself: one panel per count.
+    let ranks = r.varies(c::BALANCE_RANKS).then(|| r.text(c::BALANCE_RANKS));
+    let panel = |i: usize| {
+        (
+            part.as_ref().map(|p| p[i].clone()).unwrap_or_default(),
+            ranks.as_ref().map(|k| Ordered(k[i].parse().unwrap_or(0.0))),
+        )
+    };
     for case in r.cases() {
         let rows: Vec<usize> = (0..r.n)
             .filter(|&i| r.case[i] == case && xs[i].is_some() && r.time[i].is_some())
             .filter(|&i| !(skip_none && scheme[i] == "none"))
             .collect();
-        let panels = group(rows.into_iter(), |i| {
-            part.as_ref().map(|p| p[i].clone()).unwrap_or_default()
-        });
-        for (p, rows) in panels {
+        for ((p, k), rows) in group(rows.into_iter(), panel) {
+            // The cost weight has no alpha or beta: a flat line at its mean over the panel.
+            let (cost, rows): (Vec<usize>, Vec<usize>) =
+                rows.into_iter().partition(|&i| weight[i] == "cost");
+            if rows.is_empty() {
+                continue;
+            }
             let log_x = rows.iter().all(|&i| xs[i].unwrap() > 0.0);
-            let series: Vec<Series> = sorted_distinct(rows.iter().map(|&i| &weight[i]))
+            let mut series: Vec<Series> = sorted_distinct(rows.iter().map(|&i| &weight[i]))
                 .iter()
                 .map(|w| {
                     mean_series(
@@ -287,10 +298,25 @@ fn alpha_beta(r: &Runs, out: &mut Out) {
                     )
                 })
                 .collect();
+            if !cost.is_empty() {
+                let t: Vec<f64> = cost.iter().filter_map(|&i| r.time[i]).collect();
+                let m = mean_std(&t).0;
+                let x = rows.iter().map(|&i| xs[i].unwrap());
+                let (lo, hi) = x.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
+                series.push(Series::new(
+                    "weight cost (no alpha, beta)".to_string(),
+                    vec![lo, hi],
+                    vec![m, m],
+                ));
+            }
             let short = xcol.trim_start_matches(c::BALANCE_PREFIX);
-            let suffix = tag(&p, |p| format!("_{}", slug(p)));
+            let k = k.map(|k| format::number(k.0, Digits::Short(6)));
+            let suffix = tag(&p, |p| format!("_{}", slug(p)))
+                + &k.as_deref().map_or(String::new(), |k| format!("_r{k}"));
             let file = format!("time_vs_{short}_{}{suffix}.png", slug(&case));
-            let part_txt = tag(&p, |p| format!(", {p}"));
+            let part_txt = tag(&p, |p| format!(", {p}"))
+                + &k.as_deref()
+                    .map_or(String::new(), |k| format!(", {k} ranks"));
             let title = format!("{case}{part_txt}: time against weight {short}");
             let labels = Labels::new(
                 &title,
@@ -300,7 +326,10 @@ fn alpha_beta(r: &Runs, out: &mut Out) {
             let caption = format!(
                 "{title}: {} (mean over repeats{}{}, bars: standard deviation), one line per weight model",
                 r.time_col,
-                averaged_over(r, &[xcol, c::BALANCE_WEIGHT, c::BALANCE_PARTITIONER]),
+                averaged_over(
+                    r,
+                    &[xcol, c::BALANCE_WEIGHT, c::BALANCE_PARTITIONER, c::BALANCE_RANKS]
+                ),
                 if skip_none { ", scheme none left out" } else { "" }
             );
             let opts = LineOptions {
@@ -478,7 +507,16 @@ fn frequency_split(r: &Runs, out: &mut Out) {
             })
             .collect();
         let several = sorted_distinct(rows.iter().map(|&i| &part[i])).len() > 1;
-        for (p, rows) in group(rows.into_iter(), |i| part[i].clone()) {
+        // One panel per rank count too when it varies (times differ by the count itself).
+        let ranks = r.varies(c::BALANCE_RANKS).then(|| r.text(c::BALANCE_RANKS));
+        let panel = |i: usize| {
+            (
+                part[i].clone(),
+                ranks.as_ref().map(|k| Ordered(k[i].parse().unwrap_or(0.0))),
+            )
+        };
+        for ((p, k), rows) in group(rows.into_iter(), panel) {
+            let k = k.map(|k| format::number(k.0, Digits::Short(6)));
             let by_f = group(rows.iter().copied(), |i| Ordered(1.0 / every[i].unwrap()));
             if by_f.len() < 2 {
                 continue;
@@ -500,9 +538,11 @@ fn frequency_split(r: &Runs, out: &mut Out) {
                 tag(&p, |p| format!("_{}", slug(p)))
             } else {
                 String::new()
-            };
+            } + &k.as_deref().map_or(String::new(), |k| format!("_r{k}"));
             let file = format!("time_split_vs_frequency_{}{suffix}.png", slug(&case));
-            let ptxt = tag(&p, |p| format!(", {p}"));
+            let ptxt = tag(&p, |p| format!(", {p}"))
+                + &k.as_deref()
+                    .map_or(String::new(), |k| format!(", {k} ranks"));
             let title = format!("{case}{ptxt}: scheme frequent, time against balancing frequency");
             let labels = Labels::new(
                 &title,

@@ -5,12 +5,14 @@
 //! change, resolves its scene, checks its balancing times against the trace's intervals and
 //! runs it. Every refusal is a `ConfigError` naming the file and the key, before any run starts.
 
+use crate::balance::cuts::CutCache;
 use crate::config::scene::{parse_scene, Balance};
 use crate::config::{ConfigError, Scene};
 use crate::cost::CostModel;
 use crate::replay::{self, ReplayOutcome};
 use crate::trace::Trace;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// A trace as the runs of one replay scene use it.
 pub struct Traced {
@@ -29,6 +31,8 @@ pub struct Traced {
     pub model_digest: Option<String>,
     /// The traced scene document as TOML text, parsed again with each run's overrides.
     scene_text: String,
+    /// The partitioner cuts the plan's runs share (`balance::cuts`): one trace, one grid.
+    pub cuts: Arc<CutCache>,
 }
 
 impl std::fmt::Debug for Traced {
@@ -84,6 +88,7 @@ impl Traced {
             model,
             model_digest,
             scene_text,
+            cuts: Arc::default(),
         })
     }
 
@@ -140,7 +145,7 @@ impl Traced {
 
     /// Replays `balance` on the trace.
     pub fn run(&self, balance: &Balance) -> Result<ReplayOutcome, String> {
-        replay::replay(&self.trace, balance, &self.model)
+        replay::replay_with_cuts(&self.trace, balance, &self.model, Some(&self.cuts))
     }
 
     /// The equivalent `dembal replay` command line.
