@@ -767,7 +767,7 @@ fn paper_scale_presets_keep_the_papers_particles() {
     for (name, case, d, n) in [
         ("drum-28k", CaseKind::Drum, 0.003, 28_260),
         ("silo-20k", CaseKind::Silo, 0.005833, 20_000),
-        ("vblender-40k", CaseKind::Vblender, 0.0015, 40_000),
+        ("vblender-20k", CaseKind::Vblender, 0.00189, 20_000),
     ] {
         let path = format!(
             "{}/experiments/scenes/{name}.toml",
