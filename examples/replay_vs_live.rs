@@ -6,6 +6,8 @@
 //! migrated particles of both, and per scene the worst counted-time error.
 //!
 //! `cargo run --release --example replay_vs_live` (from the project folder).
+//! `CELL_FACTOR=2.2` makes the background cells that many neighbour cutoffs wide (the
+//! paper-scale traces use 2-2.5), `SCENES=packing,drum` keeps only those scenes.
 
 use dembal::config::load_scene;
 use dembal::cost::CostModel;
@@ -17,7 +19,23 @@ fn main() {
     let model = CostModel::default_model();
     let dir = tempfile_dir();
     println!("scene     partitioner      scheme    R  weight     live_s     replay_s  ratio   lb live/replay  migrated live/replay");
-    for sc in default_scenes(&root) {
+    let factor: Option<f64> = std::env::var("CELL_FACTOR").ok().map(|v| {
+        v.parse()
+            .unwrap_or_else(|e| panic!("CELL_FACTOR={v}: not a number: {e}"))
+    });
+    let only = std::env::var("SCENES").ok();
+    for mut sc in default_scenes(&root) {
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|x| x == sc.label))
+        {
+            continue;
+        }
+        if let Some(f) = factor {
+            let s = load_scene(&sc.file, &sc.sets).unwrap_or_else(|e| panic!("{e}"));
+            let cutoff = 2.0 * s.phys.max_radius + s.phys.skin;
+            sc.sets.push(format!("balance.cell_size={}", f * cutoff));
+        }
         let base = load_scene(&sc.file, &sc.sets).unwrap_or_else(|e| panic!("{e}"));
         let window = sim::DEFAULT_COUNT_WINDOW as f64 * base.phys.dt;
         // Ten balancing intervals, each a whole number of counting windows.
@@ -56,7 +74,10 @@ fn main() {
                     let live = run(&live_scene, None).summary;
                     let bsets: Vec<String> = sets
                         .iter()
-                        .filter(|s| s.starts_with("balance."))
+                        // The grid is the trace's: cell_size is not a replay's to set.
+                        .filter(|s| {
+                            s.starts_with("balance.") && !s.starts_with("balance.cell_size")
+                        })
                         .cloned()
                         .collect();
                     let rs = dembal::replay::scene_of(&t, &sc.label, &bsets).expect("scene");
