@@ -17,6 +17,27 @@ enum TransportKind {
     Mpi,
 }
 
+/// What starts the processes of an MPI run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum LauncherKind {
+    Mpirun,
+    Srun,
+}
+
+impl LauncherKind {
+    fn launcher(self) -> dembal::runner::Launcher {
+        match self {
+            LauncherKind::Mpirun => dembal::runner::Launcher::Mpirun,
+            LauncherKind::Srun => dembal::runner::Launcher::Srun,
+        }
+    }
+}
+
+/// `--launcher-args "A B"`: the words that replace the launcher's default options.
+fn launcher_words(args: Option<String>) -> Option<Vec<String>> {
+    args.map(|a| a.split_whitespace().map(String::from).collect())
+}
+
 #[derive(Parser)]
 #[command(
     name = "dembal",
@@ -79,7 +100,8 @@ enum Cmd {
         /// List the runs and their ids (and which finished) without running anything.
         #[arg(long)]
         dry_run: bool,
-        /// Runs at once (threads; each run is single-threaded).
+        /// Runs at once (threads; each run is single-threaded); with `--transport mpi`, MPI
+        /// processes at once (a run of R ranks takes R).
         #[arg(long, short, default_value_t = 1)]
         jobs: usize,
         /// Stop starting runs after the first failure.
@@ -91,6 +113,22 @@ enum Cmd {
         /// No progress output (failures and the summary are still printed).
         #[arg(long, short)]
         quiet: bool,
+        /// How a run's ranks talk: virtual ranks in this process, or each run its own MPI job
+        /// of `balance.ranks` processes (`mpirun -n R dembal run-one ...`; needs a build with
+        /// `--features mpi`).
+        #[arg(long, value_enum, default_value_t = TransportKind::InProcess)]
+        transport: TransportKind,
+        /// What starts an MPI run's processes (with --transport mpi).
+        #[arg(long, value_enum, default_value_t = LauncherKind::Mpirun)]
+        launcher: LauncherKind,
+        /// The launcher's options before `-n R`, replacing the defaults (OpenMPI:
+        /// --allow-run-as-root as root, --oversubscribe when R exceeds the cores).
+        #[arg(
+            long = "launcher-args",
+            value_name = "ARGS",
+            allow_hyphen_values = true
+        )]
+        launcher_args: Option<String>,
     },
     /// Merge an experiment's parts and print its report (also written to DIR/report.md).
     Report {
@@ -124,6 +162,31 @@ enum Cmd {
         /// Run the written submit.sh (needs `sbatch` on PATH); waits for no job.
         #[arg(long)]
         submit: bool,
+        /// How a task's ranks talk: virtual ranks in one process (one task), or one MPI
+        /// process per rank (`--ntasks=R`; needs a build with `--features mpi`).
+        #[arg(long, value_enum, default_value_t = TransportKind::InProcess)]
+        transport: TransportKind,
+        /// What starts an MPI task's processes inside the job (with --transport mpi).
+        #[arg(long, value_enum, default_value_t = LauncherKind::Srun)]
+        launcher: LauncherKind,
+        /// The launcher line's options (e.g. `--mpi=pmix`), replacing the defaults.
+        #[arg(
+            long = "launcher-args",
+            value_name = "ARGS",
+            allow_hyphen_values = true
+        )]
+        launcher_args: Option<String>,
+        /// `--nodes` of every MPI job (with --transport mpi).
+        #[arg(long)]
+        nodes: Option<usize>,
+        /// `--ntasks-per-node` of every MPI job (with --transport mpi).
+        #[arg(long = "ntasks-per-node")]
+        ntasks_per_node: Option<usize>,
+        /// Seconds before the time limit at which Slurm sends USR1 (`--signal=B:USR1@S`):
+        /// the run checkpoints and the task requeues; 0: no signal.
+        #[arg(long = "signal-before", value_name = "SECONDS",
+              default_value_t = dembal::runner::slurm::DEFAULT_SIGNAL_BEFORE)]
+        signal_before: u32,
     },
     /// Run one line of a Slurm manifest (an array task): its parts, or its failure marker.
     RunOne {
@@ -132,6 +195,13 @@ enum Cmd {
         /// The array index (`$SLURM_ARRAY_TASK_ID`).
         #[arg(long)]
         index: usize,
+        /// `mpi`: this process is one rank of the run's MPI job (the world size must be the
+        /// run's `balance.ranks`); rank 0 writes the parts.
+        #[arg(long, value_enum, default_value_t = TransportKind::InProcess)]
+        transport: TransportKind,
+        /// The `--jobs` recorded on the runs row (that of the `dembal run` that launched it).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
     },
     /// Merge the part files of a results folder into runs/steps/lb_events.parquet.
     Collect { dir: PathBuf },
@@ -253,11 +323,19 @@ fn print_summary(s: &dembal::sim::RunSummary, json: bool) -> Result<()> {
 
 #[cfg(not(feature = "mpi"))]
 fn sim_mpi(_: &Path, _: &[String], _: &dembal::sim::SimOptions, _: bool) -> Result<()> {
+    anyhow::bail!("{NO_MPI} and run it under `mpirun -n R`")
+}
+
+/// `--transport mpi` of `dembal run` and `dembal slurm` starts this binary under a launcher:
+/// refused before any work when it has no MPI.
+fn ensure_mpi_build() -> Result<()> {
+    #[cfg(not(feature = "mpi"))]
     anyhow::bail!(
-        "--transport mpi: this dembal was built without MPI; rebuild with \
-         `cargo build --release --features mpi` (needs OpenMPI and libclang) and run it under \
-         `mpirun -n R`"
-    )
+        "{NO_MPI}; the runs are started as `mpirun -n R dembal run-one ... --transport mpi` \
+         of this binary"
+    );
+    #[cfg(feature = "mpi")]
+    Ok(())
 }
 
 /// `dembal sim --transport mpi`: one rank per process. `balance.ranks` is set from the MPI
@@ -282,11 +360,7 @@ fn sim_mpi(scene: &Path, set: &[String], opts: &dembal::sim::SimOptions, json: b
             std::process::exit(1);
         }
     };
-    // A test hook: `DEMBAL_MPI_PANIC_RANK=r` makes rank r panic once the job is running, to
-    // check that the others do not hang.
-    if std::env::var("DEMBAL_MPI_PANIC_RANK").ok() == Some(rank.to_string()) {
-        panic!("DEMBAL_MPI_PANIC_RANK={rank}: test panic");
-    }
+    test_panic(rank);
     let opts = dembal::sim::SimOptions {
         quiet: opts.quiet || rank != 0,
         ..opts.clone()
@@ -308,6 +382,122 @@ fn sim_mpi(scene: &Path, set: &[String], opts: &dembal::sim::SimOptions, json: b
             }
             std::process::exit(1);
         }
+    }
+}
+
+/// A manifest line's experiment (with its `--set`s and results folder), its plan and the run.
+fn manifest_run(
+    manifest: &Path,
+    index: usize,
+) -> Result<(dembal::runner::Experiment, dembal::runner::Plan, String)> {
+    let e = dembal::runner::slurm::manifest_entry(manifest, index)?;
+    let mut exp = dembal::runner::load(&e.experiment, &e.sets)?;
+    exp.output = e.results.clone();
+    let plan = exp.plan()?;
+    anyhow::ensure!(
+        plan.runs.iter().any(|r| r.id == e.run_id),
+        "run {} of {} index {index} is not in {} any more (the experiment changed since the \
+         manifest was written; generate the scripts again)",
+        e.run_id,
+        manifest.display(),
+        e.experiment.display()
+    );
+    Ok((exp, plan, e.run_id))
+}
+
+/// `dembal run-one`'s report of a run's outcome (the error names the failure marker).
+fn run_one_report(
+    exp: &dembal::runner::Experiment,
+    spec: &dembal::runner::RunSpec,
+    outcome: Result<dembal::runner::SingleOutcome>,
+    t: std::time::Instant,
+) -> Result<()> {
+    match outcome {
+        Ok(dembal::runner::SingleOutcome::AlreadyFinished) => {
+            println!("{} [{}]: already finished", spec.id, spec.label());
+            Ok(())
+        }
+        Ok(dembal::runner::SingleOutcome::Passed) => {
+            println!(
+                "{} [{}]: passed in {:.1} s -> {}",
+                spec.id,
+                spec.label(),
+                t.elapsed().as_secs_f64(),
+                dembal::results::tables::part_dir(&exp.output, &spec.id).display()
+            );
+            Ok(())
+        }
+        Err(err) => Err(err.context(format!(
+            "run {} [{}] failed (recorded in {})",
+            spec.id,
+            spec.label(),
+            exp.output
+                .join("failed")
+                .join(format!("{}.json", spec.id))
+                .display()
+        ))),
+    }
+}
+
+#[cfg(not(feature = "mpi"))]
+fn run_one_mpi(_: &Path, _: usize, _: usize) -> Result<()> {
+    anyhow::bail!("{}", NO_MPI)
+}
+
+/// `dembal run-one --transport mpi`: this process is one rank of the run's job. Errors before
+/// the run (manifest, experiment, a world size that is not the run's rank count) are the same
+/// on every rank: rank 0 reports them and every rank exits after finalising MPI. The run's own
+/// errors are global too (every rank returns the same), and rank 0 records them.
+#[cfg(feature = "mpi")]
+fn run_one_mpi(manifest: &Path, index: usize, jobs: usize) -> Result<()> {
+    let session = dembal::domain::mpi::MpiSession::init().map_err(anyhow::Error::msg)?;
+    let (rank, size) = (session.rank(), session.size());
+    let fail = |e: anyhow::Error| -> ! {
+        if rank == 0 {
+            eprintln!("error: {e:#}");
+        }
+        std::process::exit(1);
+    };
+    let (exp, plan, id) = match manifest_run(manifest, index) {
+        Ok(x) => x,
+        Err(e) => {
+            drop(session);
+            fail(e)
+        }
+    };
+    let spec = plan.runs.iter().find(|r| r.id == id).expect("checked");
+    if spec.scene.balance.ranks != size {
+        drop(session);
+        fail(anyhow::anyhow!(
+            "run {id} [{}] has balance.ranks = {} but this MPI job has {size} process(es): \
+             start it with `mpirun -n {}`",
+            spec.label(),
+            spec.scene.balance.ranks,
+            spec.scene.balance.ranks
+        ));
+    }
+    test_panic(rank);
+    let t = std::time::Instant::now();
+    let outcome =
+        dembal::runner::run_planned_on(&exp, &plan, spec, Some(session.transport()), jobs);
+    drop(session);
+    if rank != 0 {
+        return outcome.map(|_| ()).or_else(|_| std::process::exit(1));
+    }
+    run_one_report(&exp, spec, outcome, t)
+}
+
+/// The error of `--transport mpi` on a build without MPI.
+#[cfg(not(feature = "mpi"))]
+const NO_MPI: &str = "--transport mpi: this dembal was built without MPI; rebuild with \
+     `cargo build --release --features mpi` (needs OpenMPI and libclang)";
+
+/// A test hook: `DEMBAL_MPI_PANIC_RANK=r` makes rank r panic once the job is running, to
+/// check that the others do not hang and that the runner records the dead job.
+#[cfg(feature = "mpi")]
+fn test_panic(rank: usize) {
+    if std::env::var("DEMBAL_MPI_PANIC_RANK").ok() == Some(rank.to_string()) {
+        panic!("DEMBAL_MPI_PANIC_RANK={rank}: test panic");
     }
 }
 
@@ -394,7 +584,23 @@ fn run(cli: Cli) -> Result<()> {
             fail_fast,
             output,
             quiet,
+            transport,
+            launcher,
+            launcher_args,
         } => {
+            // Before any work: the runs would start this binary under the launcher.
+            let launch = match transport {
+                TransportKind::Mpi => {
+                    ensure_mpi_build()?;
+                    Some(dembal::runner::Launch {
+                        launcher: launcher.launcher(),
+                        args: launcher_words(launcher_args),
+                        exe: std::env::current_exe().context("finding the dembal executable")?,
+                        sets: set.clone(),
+                    })
+                }
+                TransportKind::InProcess => None,
+            };
             let (exp, plan) = experiment_plan(&experiment, &set, output)?;
             if dry_run {
                 print!("{}", dembal::runner::listing(&exp, &plan));
@@ -405,7 +611,7 @@ fn run(cli: Cli) -> Result<()> {
                 fail_fast,
                 quiet,
             };
-            let out = dembal::runner::execute(&exp, &plan, &opts)?;
+            let out = dembal::runner::execute_with(&exp, &plan, &opts, launch.as_ref())?;
             println!(
                 "{}: {} runs: {} finished before, {} passed, {} failed{} in {:.1} s; tables: {} runs, {} steps, {} lb_events rows in {}",
                 exp.name,
@@ -452,8 +658,33 @@ fn run(cli: Cli) -> Result<()> {
             max_array,
             throttle,
             submit,
+            transport,
+            launcher,
+            launcher_args,
+            nodes,
+            ntasks_per_node,
+            signal_before,
         } => {
             use dembal::runner::slurm;
+            let mpi = match transport {
+                TransportKind::Mpi => {
+                    ensure_mpi_build()?;
+                    Some(slurm::SlurmMpi {
+                        launcher: launcher.launcher(),
+                        args: launcher_words(launcher_args),
+                        nodes,
+                        ntasks_per_node,
+                    })
+                }
+                TransportKind::InProcess => {
+                    anyhow::ensure!(
+                        nodes.is_none() && ntasks_per_node.is_none() && launcher_args.is_none(),
+                        "--nodes, --ntasks-per-node and --launcher-args are for MPI tasks: add \
+                         --transport mpi (an in-process task is one process)"
+                    );
+                    None
+                }
+            };
             let (exp, plan) = experiment_plan(&experiment, &set, output)?;
             let opts = slurm::SlurmOptions {
                 out,
@@ -462,6 +693,8 @@ fn run(cli: Cli) -> Result<()> {
                 max_array,
                 throttle,
                 exe: std::env::current_exe().context("finding the dembal executable")?,
+                mpi,
+                signal_before,
             };
             let g = slurm::generate(&exp, &plan, &set, &opts)?;
             println!(
@@ -502,50 +735,26 @@ fn run(cli: Cli) -> Result<()> {
             anyhow::ensure!(st.success(), "{} failed ({st})", script.display());
             Ok(())
         }
-        Cmd::RunOne { manifest, index } => {
-            let e = dembal::runner::slurm::manifest_entry(&manifest, index)?;
-            let mut exp = dembal::runner::load(&e.experiment, &e.sets)?;
-            exp.output = e.results.clone();
-            let plan = exp.plan()?;
-            let spec = plan
-                .runs
-                .iter()
-                .find(|r| r.id == e.run_id)
-                .with_context(|| {
-                    format!(
-                        "run {} of {} index {index} is not in {} any more (the experiment \
-                     changed since `dembal slurm`; generate the scripts again)",
-                        e.run_id,
-                        manifest.display(),
-                        e.experiment.display()
-                    )
-                })?;
-            let t = std::time::Instant::now();
-            match dembal::runner::run_planned(&exp, &plan, spec) {
-                Ok(dembal::runner::SingleOutcome::AlreadyFinished) => {
-                    println!("{} [{}]: already finished", spec.id, spec.label());
-                    Ok(())
-                }
-                Ok(dembal::runner::SingleOutcome::Passed) => {
-                    println!(
-                        "{} [{}]: passed in {:.1} s -> {}",
-                        spec.id,
-                        spec.label(),
-                        t.elapsed().as_secs_f64(),
-                        dembal::results::tables::part_dir(&exp.output, &spec.id).display()
-                    );
-                    Ok(())
-                }
-                Err(err) => Err(err.context(format!(
-                    "run {} [{}] failed (recorded in {})",
-                    spec.id,
-                    spec.label(),
-                    exp.output
-                        .join("failed")
-                        .join(format!("{}.json", spec.id))
-                        .display()
-                ))),
+        Cmd::RunOne {
+            manifest,
+            index,
+            transport,
+            jobs,
+        } => {
+            if transport == TransportKind::Mpi {
+                return run_one_mpi(&manifest, index, jobs.max(1));
             }
+            let (exp, plan, id) = manifest_run(&manifest, index)?;
+            let spec = plan.runs.iter().find(|r| r.id == id).expect("checked");
+            let t = std::time::Instant::now();
+            let outcome = dembal::runner::run_planned_on(
+                &exp,
+                &plan,
+                spec,
+                None::<dembal::domain::InProcess>,
+                jobs.max(1),
+            );
+            run_one_report(&exp, spec, outcome, t)
         }
         Cmd::Collect { dir } => {
             let m = dembal::results::tables::merge(&dir)

@@ -4,8 +4,9 @@
 //! after frequent rebalancing with every partitioner; the summary's global figures (metrics,
 //! migrations, balancing events) match too; rank 0 writes VTU frames of every particle; a
 //! panic on one rank ends the whole job instead of hanging it; a rank count that disagrees
-//! with the world size is a clear error. Built without the feature, it prints a notice and
-//! passes (the default build needs no MPI).
+//! with the world size is a clear error; `dembal run EXP --transport mpi` starts every run as
+//! its own `mpirun -n 2` and its rows (`transport = "mpi"`) carry the in-process runs' digests.
+//! Built without the feature, it prints a notice and passes (the default build needs no MPI).
 
 #[cfg(not(feature = "mpi"))]
 #[test]
@@ -285,5 +286,173 @@ mod with_mpi {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success());
         assert!(stderr.contains("world size, 2 here"), "{stderr}");
+    }
+
+    /// `dembal run EXP --transport mpi --jobs 2` (one `mpirun -n 2` at a time) on the bed at 2
+    /// ranks, every partitioner, frequent and dynamic balancing: every run passes, its row says
+    /// `transport = "mpi"` with the measured wall, communication wait, modelled and counted
+    /// times side by side, and its digest, steps and balancing figures are the in-process
+    /// run's (same run ids: the transport is not part of a run's scene).
+    #[test]
+    fn mpi_runner_runs_give_the_in_process_rows() {
+        use dembal::results::tables::read_parquet;
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path();
+        std::fs::write(d.join("bed.toml"), bed(&d.join("out"))).expect("scene");
+        let exp = format!(
+            "name = \"mpi-runner\"\n[scenes]\nbed = \"bed.toml\"\n[set]\n\"balance.ranks\" = 2\n\
+             \"balance.every\" = 2.5e-4\n\"balance.at\" = 3e-3\n\"balance.threshold\" = 0.02\n\
+             [[matrix]]\nname = \"main\"\n[matrix.axes]\n\"balance.partitioner\" = {:?}\n\
+             \"balance.scheme\" = [\"frequent\", \"dynamic\"]\n",
+            PARTITIONERS
+        );
+        std::fs::write(d.join("exp.toml"), exp).expect("experiment");
+        let run = |out: &str, extra: &[&str]| -> String {
+            let mut cmd = Command::new(env!("CARGO_BIN_EXE_dembal"));
+            cmd.current_dir(d)
+                .args(["run", "exp.toml", "-q", "--jobs", "2", "--output", out])
+                .args(extra)
+                .stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped());
+            let mut child = cmd.spawn().expect("dembal run");
+            let t0 = Instant::now();
+            // Ten runs of seconds each, one at a time (two processes in two slots).
+            while child.try_wait().expect("wait").is_none() {
+                if t0.elapsed() > TIMEOUT * 5 {
+                    let _ = child.kill();
+                    panic!("dembal run {extra:?} hung");
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            let o = child.wait_with_output().expect("output");
+            let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+            assert!(
+                o.status.success(),
+                "dembal run {extra:?}: {stdout}\n{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            stdout
+        };
+        let mpi_out = run("res-mpi", &["--transport", "mpi"]);
+        assert!(mpi_out.contains("10 passed, 0 failed"), "{mpi_out}");
+        run("res-in", &[]);
+        let mpi = read_parquet(&d.join("res-mpi/runs.parquet")).expect("mpi runs");
+        let inp = read_parquet(&d.join("res-in/runs.parquet")).expect("in-process runs");
+        assert_eq!((mpi.height(), inp.height()), (10, 10));
+        let text = |df: &polars::prelude::DataFrame, c: &str| -> Vec<String> {
+            let col = df.column(c).unwrap_or_else(|e| panic!("{c}: {e}"));
+            (0..df.height())
+                .map(|i| col.get(i).expect("cell").to_string())
+                .collect()
+        };
+        let by_id = |df: &polars::prelude::DataFrame, c: &str| {
+            text(df, "run_id")
+                .into_iter()
+                .zip(text(df, c))
+                .collect::<std::collections::BTreeMap<_, _>>()
+        };
+        for c in [
+            "state_digest",
+            "steps",
+            "particles",
+            "rebuilds",
+            "lb_count",
+            "migrated_particles",
+            "balance_partitioner",
+            "balance_scheme",
+        ] {
+            assert_eq!(
+                by_id(&mpi, c),
+                by_id(&inp, c),
+                "column {c}: MPI vs in-process"
+            );
+        }
+        assert!(text(&mpi, "transport").iter().all(|t| t == "\"mpi\""));
+        assert!(text(&inp, "transport")
+            .iter()
+            .all(|t| t == "\"in-process\""));
+        let lb = by_id(&mpi, "lb_count");
+        assert!(
+            lb.values().all(|n| n.parse::<u64>().unwrap_or(0) > 0),
+            "{lb:?}"
+        );
+        for c in [
+            "measured_wall_s",
+            "comm_wait_max_s",
+            "comm_wait_mean_s",
+            "modelled_parallel_s",
+            "counted_parallel_s",
+        ] {
+            let v = text(&mpi, c);
+            assert!(
+                v.iter().all(|x| x.parse::<f64>().is_ok_and(|f| f > 0.0)),
+                "{c}: {v:?}"
+            );
+        }
+        assert!(text(&mpi, "jobs").iter().all(|j| j == "2"));
+        // The steps and balancing events of every run, as in process.
+        for t in ["steps", "lb_events"] {
+            let a = read_parquet(&d.join(format!("res-mpi/{t}.parquet"))).expect("mpi");
+            let b = read_parquet(&d.join(format!("res-in/{t}.parquet"))).expect("in");
+            assert_eq!(a.height(), b.height(), "{t} rows");
+        }
+        // Each job's output is kept beside the launch manifest.
+        let logs = std::fs::read_dir(d.join("res-mpi/launch")).expect("launch folder");
+        assert_eq!(
+            logs.flatten()
+                .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+                .count(),
+            10
+        );
+        // Again: nothing to do, no job started.
+        let again = run("res-mpi", &["--transport", "mpi"]);
+        assert!(again.contains("10 finished before, 0 passed"), "{again}");
+    }
+
+    /// A job that dies without writing its tables is recorded as failed by the runner, with
+    /// the launcher's exit status and the end of its log.
+    #[test]
+    fn mpi_runner_records_a_job_that_died() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path();
+        std::fs::write(d.join("bed.toml"), bed(&d.join("out"))).expect("scene");
+        std::fs::write(
+            d.join("exp.toml"),
+            "name = \"mpi-dies\"\n[scenes]\nbed = \"bed.toml\"\n[set]\n\"balance.ranks\" = 2\n\
+             \"end_time\" = 0.002\n",
+        )
+        .expect("experiment");
+        let o = Command::new(env!("CARGO_BIN_EXE_dembal"))
+            .current_dir(d)
+            .args([
+                "run",
+                "exp.toml",
+                "-q",
+                "--transport",
+                "mpi",
+                "--output",
+                "res",
+            ])
+            .env("DEMBAL_MPI_PANIC_RANK", "1")
+            .stdin(Stdio::null())
+            .output()
+            .expect("dembal run");
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(!o.status.success(), "{stdout}");
+        assert!(stdout.contains("0 passed, 1 failed"), "{stdout}");
+        let failed: Vec<_> = std::fs::read_dir(d.join("res/failed"))
+            .expect("failed/")
+            .flatten()
+            .collect();
+        assert_eq!(failed.len(), 1);
+        let marker: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(failed[0].path()).expect("marker"))
+                .expect("json");
+        let err = marker["error"].as_str().expect("error");
+        assert!(
+            err.contains("without the run's tables") && err.contains("mpirun"),
+            "{err}"
+        );
     }
 }

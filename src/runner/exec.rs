@@ -2,13 +2,18 @@
 //! single-threaded), write each run's part files (runs part last), record failures, merge.
 //! A run simulates its scene, or replays it on a trace (`RunKind::Replay`): both write the
 //! same runs and lb_events parts, with `mode` saying which; a replay has no steps rows.
+//! With a [`Launch`] (`dembal run --transport mpi`) a simulated run is its own MPI job instead
+//! (`launch`): `mpirun -n R dembal run-one ... --transport mpi`, whose rank 0 writes the same
+//! parts through [`run_planned_on`]; `--jobs` then counts MPI processes, not runs.
 //!
 //! A run is finished when `parts/<id>/runs.parquet` exists. A failed run leaves only
 //! `failed/<id>.json` (its error and parameters), is never a row of the tables and is tried
 //! again by the next `dembal run`; one failure does not stop the others unless `fail_fast`.
 
+use super::launch::{Launch, Launched, Slots};
 use super::spec::{lookup, Experiment, Plan, RunKind, RunSpec};
 use crate::balance::LbEvent;
+use crate::domain::{InProcess, Transport};
 use crate::replay::ReplayOutcome;
 use crate::results::provenance::{utc_now, Provenance};
 use crate::results::tables::{self, frame, lb_event_schema, Cell, Merged, Row};
@@ -91,7 +96,22 @@ impl Output {
 /// Runs every unfinished run of `plan`, writes their parts under `exp.output` and merges the
 /// tables.
 pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Result<ExecOutcome> {
+    execute_with(exp, plan, opts, None)
+}
+
+/// [`execute`], with every simulated run started as its own MPI job by `launch` when given
+/// (replays stay in this process: they simulate nothing). A run of R ranks then takes R of the
+/// `opts.jobs` slots (all of them when R is more), so `--jobs` bounds the processes in flight.
+pub fn execute_with(
+    exp: &Experiment,
+    plan: &Plan,
+    opts: &ExecOptions,
+    launch: Option<&Launch>,
+) -> anyhow::Result<ExecOutcome> {
     let t0 = Instant::now();
+    if let Some(l) = launch {
+        l.check()?;
+    }
     let dir = exp.output.as_path();
     std::fs::create_dir_all(dir.join("parts"))
         .with_context(|| format!("creating {}", dir.display()))?;
@@ -127,26 +147,50 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
         dir.display()
     ));
 
+    let launched = match launch {
+        Some(l) => Some(Launched::prepare(l, exp, &todo)?),
+        None => None,
+    };
     let next = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
     let failures = Mutex::new(Vec::new());
     let passed = AtomicUsize::new(0);
     let started = AtomicUsize::new(0);
+    let slots = Slots::new(opts.jobs.max(1));
+    // Runs are taken in plan order: the thread holding the gate waits for its run's slots,
+    // so a wide run is not overtaken forever by narrow ones.
+    let gate = Mutex::new(());
     let jobs = opts.jobs.max(1).min(todo.len().max(1));
     std::thread::scope(|s| {
         for _ in 0..jobs {
             s.spawn(|| loop {
+                let (spec, need) = {
+                    let _turn = gate.lock().expect("no poisoned lock");
+                    if stop.load(Ordering::SeqCst) {
+                        break;
+                    }
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(spec) = todo.get(i) else { break };
+                    let need = match (&launched, &spec.kind) {
+                        (Some(_), RunKind::Sim) => spec.scene.balance.ranks,
+                        _ => 1,
+                    };
+                    (spec, slots.acquire(need))
+                };
                 if stop.load(Ordering::SeqCst) {
+                    slots.release(need);
                     break;
                 }
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                let Some(spec) = todo.get(i) else { break };
                 started.fetch_add(1, Ordering::SeqCst);
                 let label = spec.label();
                 let steps = crate::util::steps_in(spec.scene.end_time, spec.scene.phys.dt);
                 let line = reporter.run_started(&spec.id, &label, steps);
                 let t = Instant::now();
-                let result = run_one(exp, plan, spec, &prov, opts.jobs);
+                let result = match (&launched, &spec.kind) {
+                    (Some(l), RunKind::Sim) => l.run(exp, spec, &prov, opts.jobs),
+                    _ => run_one(exp, plan, spec, &prov, opts.jobs, None::<InProcess>),
+                };
+                slots.release(need);
                 let secs = t.elapsed().as_secs_f64();
                 match result {
                     Ok(()) => {
@@ -193,19 +237,45 @@ pub enum SingleOutcome {
 /// part folder is removed before it is redone. A failure is recorded in `failed/<id>.json`
 /// and returned as the error. Nothing is merged (`dembal collect` does that).
 pub fn run_planned(exp: &Experiment, plan: &Plan, spec: &RunSpec) -> anyhow::Result<SingleOutcome> {
+    run_planned_on(exp, plan, spec, None::<InProcess>, 1)
+}
+
+/// [`run_planned`] on `transport` (its rank count must be the run's `balance.ranks`), or on
+/// virtual ranks in this process when `None`. Every process of an MPI job calls it and they
+/// agree (one collective) on whether the run finished before; only the process hosting rank 0
+/// touches the results folder. `jobs` is recorded on the runs row (the `--jobs` of the
+/// `dembal run` that launched this job).
+pub fn run_planned_on<T: Transport>(
+    exp: &Experiment,
+    plan: &Plan,
+    spec: &RunSpec,
+    mut transport: Option<T>,
+    jobs: usize,
+) -> anyhow::Result<SingleOutcome> {
     let dir = exp.output.as_path();
-    if tables::part_finished(dir, &spec.id) {
+    let mut finished = tables::part_finished(dir, &spec.id);
+    let mut root = true;
+    if let Some(t) = transport.as_mut() {
+        let flag = vec![f64::from(u8::from(finished)); t.hosted().len()];
+        finished = t.max(&flag) > 0.5;
+        root = t.hosted().start == 0;
+    }
+    if finished {
         return Ok(SingleOutcome::AlreadyFinished);
     }
-    std::fs::create_dir_all(dir.join("parts"))
-        .with_context(|| format!("creating {}", dir.display()))?;
-    std::fs::create_dir_all(dir.join("failed"))?;
-    let pd = tables::part_dir(dir, &spec.id);
-    if pd.exists() {
-        std::fs::remove_dir_all(&pd).with_context(|| format!("removing {}", pd.display()))?;
+    if root {
+        std::fs::create_dir_all(dir.join("parts"))
+            .with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(dir.join("failed"))?;
+        let pd = tables::part_dir(dir, &spec.id);
+        if pd.exists() {
+            std::fs::remove_dir_all(&pd).with_context(|| format!("removing {}", pd.display()))?;
+        }
+        let prov = Provenance::gather();
+        run_one(exp, plan, spec, &prov, jobs, transport)?;
+    } else {
+        simulate(spec, transport)?;
     }
-    let prov = Provenance::gather();
-    run_one(exp, plan, spec, &prov, 1)?;
     Ok(SingleOutcome::Passed)
 }
 
@@ -231,32 +301,34 @@ fn lock(dir: &Path) -> anyhow::Result<std::fs::File> {
     Ok(f)
 }
 
-/// Runs one spec and writes its parts, or its failure marker.
-fn run_one(
-    exp: &Experiment,
-    plan: &Plan,
-    spec: &RunSpec,
-    prov: &Provenance,
-    jobs: usize,
-) -> anyhow::Result<()> {
-    let dir = exp.output.as_path();
-    let started = utc_now();
-    let t = Instant::now();
+/// Simulates (or replays) one spec: on `transport` when given, else on virtual ranks in this
+/// process. A panic becomes an error (under MPI the session's hook aborts the job first).
+fn simulate<T: Transport>(spec: &RunSpec, transport: Option<T>) -> anyhow::Result<Output> {
     let opts = SimOptions {
         quiet: true,
         vtu: Some(false),
         ..Default::default()
     };
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &spec.kind {
-        RunKind::Sim => sim::run(&spec.scene, &opts)
-            .map(|o| Output::Sim(Box::new(o)))
-            .map_err(|e| e.to_string()),
-        RunKind::Replay(t) => t
-            .run(&spec.scene.balance)
-            .map(Output::Replay)
-            .map_err(|e| format!("{}: {e}", t.file.display())),
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        match (&spec.kind, transport) {
+            (RunKind::Sim, None) => sim::run(&spec.scene, &opts)
+                .map(|o| Output::Sim(Box::new(o)))
+                .map_err(|e| e.to_string()),
+            (RunKind::Sim, Some(t)) => sim::run_with(&spec.scene, &opts, t, 1)
+                .map(|o| Output::Sim(Box::new(o)))
+                .map_err(|e| e.to_string()),
+            (RunKind::Replay(t), None) => t
+                .run(&spec.scene.balance)
+                .map(Output::Replay)
+                .map_err(|e| format!("{}: {e}", t.file.display())),
+            (RunKind::Replay(t), Some(_)) => Err(format!(
+                "{}: a replay simulates nothing and has no MPI ranks (run it without \
+                 --transport mpi)",
+                t.file.display()
+            )),
+        }
     }));
-    let outcome = match result {
+    match result {
         Ok(Ok(out)) => Ok(out),
         Ok(Err(e)) => Err(anyhow::anyhow!("{e}")),
         Err(panic) => {
@@ -269,9 +341,23 @@ fn run_one(
                 msg.unwrap_or_else(|| "(no message)".into())
             ))
         }
-    };
+    }
+}
+
+/// Runs one spec and writes its parts, or its failure marker.
+fn run_one<T: Transport>(
+    exp: &Experiment,
+    plan: &Plan,
+    spec: &RunSpec,
+    prov: &Provenance,
+    jobs: usize,
+    transport: Option<T>,
+) -> anyhow::Result<()> {
+    let dir = exp.output.as_path();
+    let started = utc_now();
+    let t = Instant::now();
     let failed_marker = dir.join("failed").join(format!("{}.json", spec.id));
-    match outcome {
+    match simulate(spec, transport) {
         Ok(out) => {
             write_run(
                 exp,
@@ -289,32 +375,44 @@ fn run_one(
             Ok(())
         }
         Err(e) => {
-            let mut v = serde_json::json!({
-                "run_id": spec.id,
-                "config_id": spec.config_id,
-                "experiment": exp.name,
-                "matrix": spec.matrix,
-                "case": spec.case,
-                "mode": spec.mode(),
-                "params": serde_json::from_str::<serde_json::Value>(&spec.params_json()).unwrap_or_default(),
-                "repeat": spec.repeat,
-                "seed": spec.seed,
-                "error": format!("{e:#}"),
-                "started_utc": started,
-                "failed_utc": utc_now(),
-                "sim_command": spec.sim_command(),
-            });
-            if let (Some(m), Ok(serde_json::Value::Object(p))) =
-                (v.as_object_mut(), serde_json::to_value(prov))
-            {
-                m.extend(p);
-            }
-            let text = serde_json::to_string_pretty(&v)?;
-            atomic_write(&failed_marker, text.as_bytes())
-                .with_context(|| format!("writing {}", failed_marker.display()))?;
+            record_failure(exp, spec, prov, &started, &format!("{e:#}"))?;
             Err(e)
         }
     }
+}
+
+/// Writes `failed/<id>.json`: the run's error, parameters and provenance.
+pub(super) fn record_failure(
+    exp: &Experiment,
+    spec: &RunSpec,
+    prov: &Provenance,
+    started: &str,
+    error: &str,
+) -> anyhow::Result<()> {
+    let failed_marker = exp.output.join("failed").join(format!("{}.json", spec.id));
+    let mut v = serde_json::json!({
+        "run_id": spec.id,
+        "config_id": spec.config_id,
+        "experiment": exp.name,
+        "matrix": spec.matrix,
+        "case": spec.case,
+        "mode": spec.mode(),
+        "params": serde_json::from_str::<serde_json::Value>(&spec.params_json()).unwrap_or_default(),
+        "repeat": spec.repeat,
+        "seed": spec.seed,
+        "error": error,
+        "started_utc": started,
+        "failed_utc": utc_now(),
+        "sim_command": spec.sim_command(),
+    });
+    if let (Some(m), Ok(serde_json::Value::Object(p))) =
+        (v.as_object_mut(), serde_json::to_value(prov))
+    {
+        m.extend(p);
+    }
+    let text = serde_json::to_string_pretty(&v)?;
+    atomic_write(&failed_marker, text.as_bytes())
+        .with_context(|| format!("writing {}", failed_marker.display()))
 }
 
 fn provenance_cells(row: &mut Row, prov: &serde_json::Value, started: &str) {

@@ -3,16 +3,20 @@
 //! `results` for the tables; `calibrate` fits the cost model (`dembal calibrate`). It knows
 //! specs and files, never physics: a scene key is a dotted path that `config` validates, and a
 //! run is one call of `sim::run`, or of `replay::replay` for a scene that names a trace
-//! (`traced`).
+//! (`traced`), or its own MPI job of `dembal run-one` (`launch`, `--transport mpi`).
 
 pub mod calibrate;
 pub mod exec;
 pub mod identity;
+pub mod launch;
 pub mod slurm;
 pub mod spec;
 pub mod traced;
 
-pub use exec::{execute, run_planned, ExecOptions, ExecOutcome, SingleOutcome};
+pub use exec::{
+    execute, execute_with, run_planned, run_planned_on, ExecOptions, ExecOutcome, SingleOutcome,
+};
+pub use launch::{Launch, Launcher};
 pub use spec::{load, Experiment, Plan, RunSpec};
 
 use std::fmt::Write as _;

@@ -4,13 +4,22 @@
 //! --index $SLURM_ARRAY_TASK_ID` (one run, its parts written like `dembal run` does) and the
 //! collect job `dembal collect RESULTS` merges the parts once every array ended (`afterany`).
 //!
-//! Ranks are virtual ranks in one process (one task, one CPU per array task); MPI ranks need
-//! `--transport mpi`, which the runner does not have yet. Nothing here waits for jobs.
+//! By default ranks are virtual ranks in one process (one task, one CPU per array task). With
+//! `--transport mpi` ([`SlurmMpi`]) an array task of rank count R is an R-process MPI job:
+//! `--ntasks=R` (and `--nodes` / `--ntasks-per-node` when given), its `srun` (or `mpirun`)
+//! starting `dembal run-one ... --transport mpi` on every task. Nothing here waits for jobs.
+//!
+//! Time limits: every script asks for `--signal=B:USR1@S` (S = `--signal-before`, 120 s by
+//! default; 0 leaves it out) and `--requeue`. The batch shell runs the task in the background
+//! and traps USR1: it passes the signal on to the job's steps (`scancel --signal=USR1`, so
+//! every process of an MPI task gets it), waits for them (a run checkpoints and exits on
+//! USR1), then requeues the task (`scontrol requeue`), which resumes from its checkpoint.
 //!
 //! A manifest is a TSV file with a header: `index run_id ranks results experiment sets`, the
 //! paths absolute, `sets` the experiment's `--set` overrides as a JSON array of strings.
 //! `manifest.tsv` lists every pending run with the array script it belongs to in front.
 
+use super::launch::{Launch, Launcher};
 use super::spec::{Experiment, Plan, RunSpec};
 use crate::results::tables;
 use crate::util::atomic_write;
@@ -35,6 +44,27 @@ pub struct SlurmOptions {
     pub throttle: Option<usize>,
     /// The dembal executable the jobs run (absolute).
     pub exe: PathBuf,
+    /// MPI tasks: `Some` writes R-task arrays (`--transport mpi`); `None`, one task each.
+    pub mpi: Option<SlurmMpi>,
+    /// `--signal=B:USR1@<seconds>`: how long before the time limit the task is told to
+    /// checkpoint and requeue; 0 asks for no signal.
+    pub signal_before: u32,
+}
+
+/// Default of `--signal-before`: seconds between the USR1 and the time limit.
+pub const DEFAULT_SIGNAL_BEFORE: u32 = 120;
+
+/// How an array task of R ranks runs as an MPI job.
+#[derive(Clone, Debug)]
+pub struct SlurmMpi {
+    /// `srun` (the allocation's tasks) or `mpirun -n $SLURM_NTASKS` inside the job.
+    pub launcher: Launcher,
+    /// Options of the launcher line (e.g. `--mpi=pmix`); `None`: the runner's defaults.
+    pub args: Option<Vec<String>>,
+    /// `--nodes` of every MPI job.
+    pub nodes: Option<usize>,
+    /// `--ntasks-per-node` of every MPI job.
+    pub ntasks_per_node: Option<usize>,
 }
 
 /// One array script and its manifest.
@@ -70,7 +100,24 @@ pub struct ManifestLine {
     pub sets: Vec<String>,
 }
 
-const HEADER: &str = "index\trun_id\tranks\tresults\texperiment\tsets";
+/// A manifest's header line (its columns; `read_manifest` finds them by name).
+pub const MANIFEST_HEADER: &str = "index\trun_id\tranks\tresults\texperiment\tsets";
+const HEADER: &str = MANIFEST_HEADER;
+
+impl ManifestLine {
+    /// The line's text, with its newline (paths checked for tabs and newlines).
+    pub fn to_line(&self) -> Result<String> {
+        Ok(format!(
+            "{}\t{}\t{}\t{}\t{}\t{}\n",
+            self.index,
+            self.run_id,
+            self.ranks,
+            field(&self.results)?,
+            field(&self.experiment)?,
+            serde_json::to_string(&self.sets)?
+        ))
+    }
+}
 
 /// Single-quoted for the shell.
 pub fn sh_quote(s: &str) -> String {
@@ -102,11 +149,29 @@ fn job_name(s: &str) -> String {
         .collect()
 }
 
-fn directives(s: &mut String, name: &str, opts: &SlurmOptions, logs: &Path, pattern: &str) {
+/// The `#SBATCH` lines of an array job of `Some(tasks)` tasks (R MPI tasks, else 1), which
+/// also asks for the signal and the requeue, or of the collect job (`None`, one task).
+fn directives(
+    s: &mut String,
+    name: &str,
+    opts: &SlurmOptions,
+    logs: &Path,
+    pattern: &str,
+    array_tasks: Option<usize>,
+) {
+    let tasks = array_tasks.unwrap_or(1);
     let _ = writeln!(s, "#!/bin/bash");
     let _ = writeln!(s, "#SBATCH --job-name={name}");
-    let _ = writeln!(s, "#SBATCH --ntasks=1");
+    let _ = writeln!(s, "#SBATCH --ntasks={tasks}");
     let _ = writeln!(s, "#SBATCH --cpus-per-task=1");
+    if let (Some(m), true) = (&opts.mpi, tasks > 1) {
+        if let Some(n) = m.nodes {
+            let _ = writeln!(s, "#SBATCH --nodes={n}");
+        }
+        if let Some(n) = m.ntasks_per_node {
+            let _ = writeln!(s, "#SBATCH --ntasks-per-node={n}");
+        }
+    }
     let _ = writeln!(s, "#SBATCH --time={}", opts.time);
     if let Some(p) = &opts.partition {
         let _ = writeln!(s, "#SBATCH --partition={p}");
@@ -117,7 +182,32 @@ fn directives(s: &mut String, name: &str, opts: &SlurmOptions, logs: &Path, patt
         logs.display()
     );
     let _ = writeln!(s, "#SBATCH --error={}/{name}-{pattern}.err", logs.display());
+    if opts.signal_before > 0 && array_tasks.is_some() {
+        let _ = writeln!(s, "#SBATCH --signal=B:USR1@{}", opts.signal_before);
+        let _ = writeln!(s, "#SBATCH --requeue");
+    }
 }
+
+/// The end of an array script: the task in the background, so that this shell can take the
+/// USR1 of `--signal=B:USR1@S` at once (bash runs a trap only between foreground commands),
+/// pass it on to the job's steps (every process of the run), wait for the run to checkpoint
+/// and exit, and requeue the task. Without the signal the task's own exit code is the job's.
+const REQUEUE_ON_SIGNAL: &str = r#"# USR1 (--signal, before the time limit): the run checkpoints and exits; the task requeues and
+# resumes from its checkpoint.
+requeue=0
+trap 'requeue=1; scancel --signal=USR1 "$SLURM_JOB_ID"' USR1
+run_task &
+pid=$!
+set +e
+wait "$pid"; rc=$?
+while kill -0 "$pid" 2>/dev/null; do wait "$pid"; rc=$?; done
+set -e
+if [ "$requeue" = 1 ]; then
+  echo "USR1 before the time limit: requeueing ${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}" >&2
+  scontrol requeue "${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}"
+fi
+exit "$rc"
+"#;
 
 /// Writes the scripts for the unfinished runs of `plan` into `opts.out`. `sets` are the
 /// experiment's `--set` overrides (the array tasks load the experiment with them again).
@@ -128,6 +218,22 @@ pub fn generate(
     opts: &SlurmOptions,
 ) -> Result<Generated> {
     ensure!(opts.max_array >= 1, "--max-array must be at least 1");
+    ensure!(
+        opts.signal_before <= 65535,
+        "--signal-before {}: Slurm's --signal takes at most 65535 seconds (0: no signal)",
+        opts.signal_before
+    );
+    if let Some(m) = &opts.mpi {
+        for (what, v) in [
+            ("--nodes", m.nodes),
+            ("--ntasks-per-node", m.ntasks_per_node),
+        ] {
+            ensure!(
+                v != Some(0),
+                "{what} 0: must be at least 1 (leave it out for Slurm's choice)"
+            );
+        }
+    }
     ensure!(
         opts.throttle != Some(0),
         "--throttle must be at least 1 (leave it out for no limit)"
@@ -192,28 +298,60 @@ pub fn generate(
             atomic_write(&manifest, m.as_bytes())
                 .with_context(|| format!("writing {}", manifest.display()))?;
             let job = format!("{base}-{name}");
+            let tasks = if opts.mpi.is_some() { *ranks } else { 1 };
             let mut s = String::new();
-            directives(&mut s, &job, opts, &logs, "%A_%a");
+            directives(&mut s, &job, opts, &logs, "%A_%a", Some(tasks));
             let _ = writeln!(
                 s,
                 "#SBATCH --array=0-{}{}",
                 chunk.len() - 1,
                 opts.throttle.map(|n| format!("%{n}")).unwrap_or_default()
             );
+            let how = if opts.mpi.is_some() {
+                format!("{ranks} MPI process(es), one task and one CPU each")
+            } else {
+                "virtual ranks in one process, one CPU".to_string()
+            };
             let _ = writeln!(
                 s,
-                "# {} run(s) of experiment {} with balance.ranks = {ranks}: virtual ranks in one \
-                 process, one CPU. Results: {results}",
+                "# {} run(s) of experiment {} with balance.ranks = {ranks}: {how}. Results: \
+                 {results}",
                 chunk.len(),
                 exp.name
             );
             let _ = writeln!(s, "set -euo pipefail");
-            let _ = writeln!(
-                s,
-                "srun {} run-one --manifest {} --index \"$SLURM_ARRAY_TASK_ID\"",
+            let _ = writeln!(s, "run_task() {{");
+            let run_one = format!(
+                "{} run-one --manifest {} --index \"$SLURM_ARRAY_TASK_ID\"",
                 sh_quote(&exe),
                 sh_quote(&field(&manifest)?)
             );
+            match &opts.mpi {
+                None => {
+                    let _ = writeln!(s, "srun {run_one}");
+                }
+                Some(m) => {
+                    let l = Launch {
+                        launcher: m.launcher,
+                        args: m.args.clone(),
+                        exe: opts.exe.clone(),
+                        sets: Vec::new(),
+                    };
+                    // Inside the allocation: no oversubscription, R tasks already granted.
+                    let mut words: Vec<String> = l.options(1).iter().map(|a| sh_quote(a)).collect();
+                    if m.launcher == Launcher::Mpirun {
+                        words.push("-n \"$SLURM_NTASKS\"".into());
+                    }
+                    let _ = writeln!(
+                        s,
+                        "{} {}{run_one} --transport mpi",
+                        l.program(),
+                        words.iter().map(|w| format!("{w} ")).collect::<String>()
+                    );
+                }
+            }
+            let _ = writeln!(s, "}}");
+            s.push_str(REQUEUE_ON_SIGNAL);
             atomic_write(&script, s.as_bytes())
                 .with_context(|| format!("writing {}", script.display()))?;
             g.arrays.push(ArrayScript {
@@ -232,7 +370,7 @@ pub fn generate(
 
     let collect = out.join("collect.sbatch");
     let mut s = String::new();
-    directives(&mut s, &format!("{base}-collect"), opts, &logs, "%j");
+    directives(&mut s, &format!("{base}-collect"), opts, &logs, "%j", None);
     let _ = writeln!(
         s,
         "# Submitted by submit.sh with --dependency=afterany:<the array job ids>: it merges\n\
