@@ -420,7 +420,7 @@ mod with_mpi {
         std::fs::write(
             d.join("exp.toml"),
             "name = \"mpi-dies\"\n[scenes]\nbed = \"bed.toml\"\n[set]\n\"balance.ranks\" = 2\n\
-             \"end_time\" = 0.002\n",
+             \"end_time\" = 0.002\n[[matrix]]\n[matrix.axes]\n\"balance.partitioner\" = [\"rcb\"]\n",
         )
         .expect("experiment");
         let o = Command::new(env!("CARGO_BIN_EXE_dembal"))

@@ -622,3 +622,27 @@ small = "scenes/small.toml"
     assert!(md.contains("speedup") && md.contains("Rebalances"), "{md}");
     assert!(md.contains("modelled_parallel_s"), "{md}");
 }
+
+/// `dembal run --transport mpi` is refused before any work: without the `mpi` feature (the
+/// runs would start this binary under mpirun), or, with it, when the launcher is not on PATH.
+#[test]
+fn run_transport_mpi_is_refused_before_any_work() {
+    let (d, _) = setup(RESUME, 20, 0.002);
+    let res = d.path().join("res");
+    let out = bin()
+        .current_dir(d.path())
+        .args(["run", "exp.toml", "--output", "res", "--transport", "mpi"])
+        .env("PATH", "/nonexistent")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    let want = if cfg!(feature = "mpi") {
+        "`mpirun` is not on PATH"
+    } else {
+        "this dembal was built without MPI"
+    };
+    assert!(err.contains(want), "{err}");
+    assert!(!res.exists(), "nothing written");
+}

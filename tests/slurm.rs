@@ -325,3 +325,288 @@ fn slurm_failing_task_is_recorded() {
         "{out}"
     );
 }
+
+/// The array scripts' time-limit handling and the MPI tasks' lines: `--signal=B:USR1@S` and
+/// `--requeue` (none with `--signal-before 0`); with `--transport mpi`, `--ntasks=R`,
+/// `--nodes`, `--ntasks-per-node` and the launcher line; run with a fake `srun`, `scancel` and
+/// `scontrol`, a USR1 to the batch shell reaches the run and requeues the task.
+#[test]
+fn slurm_scripts_pass_usr1_on_and_requeue() {
+    let (d, _exp) = setup(EXP, 100, 0.004);
+    let dir = d.path();
+    let sd = dir.join("slurm");
+    let gen = ["slurm", "exp.toml", "--out", "slurm", "--output", "res"];
+    ok(&dembal(dir, None, &gen));
+    let s = read(&sd.join("r2.sbatch"));
+    for want in [
+        "#SBATCH --signal=B:USR1@120\n",
+        "#SBATCH --requeue\n",
+        "trap 'requeue=1; scancel --signal=USR1 \"$SLURM_JOB_ID\"' USR1\n",
+        "scontrol requeue \"${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}\"\n",
+    ] {
+        assert!(s.contains(want), "r2.sbatch lacks {want:?}:\n{s}");
+    }
+    let collect = read(&sd.join("collect.sbatch"));
+    assert!(
+        !collect.contains("--signal") && !collect.contains("--requeue"),
+        "{collect}"
+    );
+    let none = ok(&dembal(
+        dir,
+        None,
+        &gen.iter()
+            .copied()
+            .chain(["--signal-before", "0"])
+            .collect::<Vec<_>>(),
+    ));
+    assert!(none.contains("2 array script(s)"), "{none}");
+    let s0 = read(&sd.join("r2.sbatch"));
+    assert!(!s0.contains("--signal"), "{s0}");
+    let bad = dembal(
+        dir,
+        None,
+        &gen.iter()
+            .copied()
+            .chain(["--signal-before", "70000"])
+            .collect::<Vec<_>>(),
+    );
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("at most 65535"));
+    let bad = dembal(
+        dir,
+        None,
+        &gen.iter()
+            .copied()
+            .chain(["--nodes", "2"])
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("add --transport mpi"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+
+    // MPI tasks (a build without MPI refuses them before writing anything).
+    let mpi = [
+        "--transport",
+        "mpi",
+        "--nodes",
+        "1",
+        "--ntasks-per-node",
+        "3",
+        "--launcher-args",
+        "--mpi=pmix",
+    ];
+    let o = dembal(
+        dir,
+        None,
+        &gen.iter().copied().chain(mpi).collect::<Vec<_>>(),
+    );
+    if cfg!(feature = "mpi") {
+        ok(&o);
+        for (name, ranks) in [("r2", 2), ("r3", 3)] {
+            let s = read(&sd.join(format!("{name}.sbatch")));
+            for want in [
+                format!("#SBATCH --ntasks={ranks}\n"),
+                "#SBATCH --cpus-per-task=1\n".into(),
+                "#SBATCH --nodes=1\n".into(),
+                "#SBATCH --ntasks-per-node=3\n".into(),
+                format!("{ranks} MPI process(es)"),
+                format!(
+                    "srun '--mpi=pmix' '{}' run-one --manifest '{}/{name}.tsv' --index \
+                     \"$SLURM_ARRAY_TASK_ID\" --transport mpi\n",
+                    env!("CARGO_BIN_EXE_dembal"),
+                    sd.display()
+                ),
+            ] {
+                assert!(s.contains(&want), "{name}.sbatch lacks {want:?}:\n{s}");
+            }
+        }
+        let o = ok(&dembal(
+            dir,
+            None,
+            &gen.iter()
+                .copied()
+                .chain(["--transport", "mpi", "--launcher", "mpirun"])
+                .collect::<Vec<_>>(),
+        ));
+        assert!(o.contains("2 array script(s)"), "{o}");
+        let s = read(&sd.join("r2.sbatch"));
+        assert!(
+            s.contains("mpirun ") && s.contains("-n \"$SLURM_NTASKS\""),
+            "{s}"
+        );
+    } else {
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("built without MPI"), "{err}");
+    }
+
+    // The signal, with fakes: srun waits for USR1, scancel passes it on, scontrol logs.
+    ok(&dembal(dir, None, &gen));
+    let fake = dir.join("fakebin");
+    std::fs::create_dir_all(&fake).unwrap();
+    let got = dir.join("got-usr1");
+    let pidf = dir.join("srun.pid");
+    write_exe(
+        &fake.join("srun"),
+        &format!(
+            "#!/bin/bash\ntrap 'touch \"{1}\"; exit 0' USR1\n\
+             echo $$ > '{0}.tmp'; mv '{0}.tmp' '{0}'\nfor i in $(seq 600); do sleep 0.1; done\nexit 3\n",
+            pidf.display(),
+            got.display()
+        ),
+    );
+    write_exe(
+        &fake.join("scancel"),
+        &format!("#!/bin/bash\nkill -USR1 \"$(cat '{}')\"\n", pidf.display()),
+    );
+    let requeued = dir.join("scontrol.log");
+    write_exe(
+        &fake.join("scontrol"),
+        &format!("#!/bin/bash\necho \"$*\" >> '{}'\n", requeued.display()),
+    );
+    let path_env = format!("{}:{}", fake.display(), std::env::var("PATH").unwrap());
+    let mut job = Command::new("bash")
+        .arg(sd.join("r2.sbatch"))
+        .current_dir(dir)
+        .env("PATH", &path_env)
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .env("SLURM_ARRAY_JOB_ID", "77")
+        .env("SLURM_JOB_ID", "78")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while !pidf.exists() {
+        assert!(t0.elapsed().as_secs() < 30, "the task never started");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // SAFETY: a signal to the child this test spawned.
+    assert_eq!(unsafe { libc::kill(job.id() as i32, libc::SIGUSR1) }, 0);
+    let t1 = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = job.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t1.elapsed().as_secs() < 30,
+            "the batch shell did not end after USR1"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(job.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "{status}: {err}");
+    assert!(got.exists(), "the run got USR1");
+    assert_eq!(read(&requeued), "requeue 77_1\n");
+    assert!(err.contains("requeueing 77_1"), "{err}");
+}
+
+/// A real Slurm: `.ci/run` starts a one-node cluster (`.ci/slurm-local.sh`) and runs this
+/// with `DEMBAL_SLURM_PARTITION` set. `dembal slurm --submit` of a small matrix on virtual
+/// ranks (ranks 1 and 2), then, in a build with MPI, of its 2-rank runs as 2-task MPI jobs;
+/// each waits (bounded) for the collect job, then the merged runs table holds every run with
+/// one digest (decomposition does not change physics), MPI rows saying so.
+#[test]
+#[ignore = "needs a running Slurm cluster: .ci/run starts one and sets DEMBAL_SLURM_PARTITION"]
+fn real_slurm_runs_the_arrays_and_the_collect_job() {
+    let Ok(partition) = std::env::var("DEMBAL_SLURM_PARTITION") else {
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "real Slurm test skipped: DEMBAL_SLURM_PARTITION is not set"
+        );
+        return;
+    };
+    let exp = "name = \"real-slurm\"\n[scenes]\nsmall = \"scenes/small.toml\"\n[[matrix]]\n\
+               [matrix.axes]\n\"balance.ranks\" = [1, 2]\n\"neighbour.skin\" = [0.0002, 0.0004]\n";
+    let (d, _) = setup(exp, 100, 0.004);
+    let dir = d.path();
+    let submit = |out: &str, res: &str, extra: &[&str]| -> polars::prelude::DataFrame {
+        let mut args = vec![
+            "slurm",
+            "exp.toml",
+            "--out",
+            out,
+            "--output",
+            res,
+            "--partition",
+            &partition,
+            "--time",
+            "00:10:00",
+            "--submit",
+        ];
+        args.extend_from_slice(extra);
+        let o = ok(&dembal(dir, None, &args));
+        let job = o
+            .lines()
+            .find_map(|l| l.strip_prefix("collect.sbatch: job "))
+            .and_then(|l| l.split_whitespace().next())
+            .unwrap_or_else(|| panic!("no collect job in: {o}"))
+            .to_string();
+        // Generous: the arrays queue one task at a time on a loaded 2-core node.
+        let t0 = std::time::Instant::now();
+        loop {
+            let q = Command::new("squeue")
+                .args(["-h", "-t", "all", "-j", &job, "-o", "%T"])
+                .output()
+                .expect("squeue");
+            let state = String::from_utf8_lossy(&q.stdout).trim().to_string();
+            if state.is_empty()
+                || !["PENDING", "RUNNING", "CONFIGURING", "COMPLETING"].contains(&state.as_str())
+            {
+                assert!(
+                    state.is_empty() || state == "COMPLETED",
+                    "collect job {job}: {state}"
+                );
+                break;
+            }
+            assert!(
+                t0.elapsed().as_secs() < 900,
+                "collect job {job} still {state} after 900 s; logs in {}",
+                dir.join(out).join("logs").display()
+            );
+            std::thread::sleep(std::time::Duration::from_secs(1));
+        }
+        let runs = dir.join(res).join("runs.parquet");
+        dembal::results::tables::read_parquet(&runs).unwrap_or_else(|e| {
+            let logs: Vec<String> = std::fs::read_dir(dir.join(out).join("logs"))
+                .map(|r| {
+                    r.flatten()
+                        .map(|e| format!("{}:\n{}", e.path().display(), read(&e.path())))
+                        .collect()
+                })
+                .unwrap_or_default();
+            panic!("{}: {e}\n{}", runs.display(), logs.join("\n"))
+        })
+    };
+    let col = |df: &polars::prelude::DataFrame, c: &str| -> Vec<String> {
+        let s = df.column(c).unwrap();
+        (0..df.height())
+            .map(|i| s.get(i).unwrap().to_string())
+            .collect()
+    };
+    let runs = submit("slurm", "res", &[]);
+    assert_eq!(runs.height(), 4, "every run merged");
+    let digests: BTreeSet<String> = col(&runs, "state_digest").into_iter().collect();
+    assert_eq!(digests.len(), 1, "{digests:?}");
+    if cfg!(feature = "mpi") {
+        let mpi = submit(
+            "slurm-mpi",
+            "res-mpi",
+            &[
+                "--transport",
+                "mpi",
+                "--set",
+                "matrix.0.axes.balance.ranks=[2]",
+            ],
+        );
+        assert_eq!(mpi.height(), 2, "both MPI runs merged");
+        assert!(col(&mpi, "transport").iter().all(|t| t == "\"mpi\""));
+        assert!(col(&mpi, "ranks").iter().all(|r| r == "2"));
+        let d2: BTreeSet<String> = col(&mpi, "state_digest").into_iter().collect();
+        assert_eq!(d2, digests, "MPI tasks give the virtual ranks' states");
+    }
+}

@@ -241,10 +241,11 @@ pub fn run_planned(exp: &Experiment, plan: &Plan, spec: &RunSpec) -> anyhow::Res
 }
 
 /// [`run_planned`] on `transport` (its rank count must be the run's `balance.ranks`), or on
-/// virtual ranks in this process when `None`. Every process of an MPI job calls it and they
-/// agree (one collective) on whether the run finished before; only the process hosting rank 0
-/// touches the results folder. `jobs` is recorded on the runs row (the `--jobs` of the
-/// `dembal run` that launched this job).
+/// virtual ranks in this process when `None`. Every process of an MPI job calls it; only the
+/// process hosting rank 0 touches the results folder, and the processes agree (collectives)
+/// on whether the run finished before and whether rank 0 could prepare its part folder, so
+/// none is left waiting for a rank that gave up. `jobs` is recorded on the runs row (the
+/// `--jobs` of the `dembal run` that launched this job).
 pub fn run_planned_on<T: Transport>(
     exp: &Experiment,
     plan: &Plan,
@@ -253,30 +254,49 @@ pub fn run_planned_on<T: Transport>(
     jobs: usize,
 ) -> anyhow::Result<SingleOutcome> {
     let dir = exp.output.as_path();
+    let root = transport.as_ref().is_none_or(|t| t.hosted().start == 0);
     let mut finished = tables::part_finished(dir, &spec.id);
-    let mut root = true;
+    let mut prepared = if root && !finished {
+        prepare(dir, spec)
+    } else {
+        Ok(())
+    };
     if let Some(t) = transport.as_mut() {
-        let flag = vec![f64::from(u8::from(finished)); t.hosted().len()];
-        finished = t.max(&flag) > 0.5;
-        root = t.hosted().start == 0;
+        let hosted = t.hosted().len();
+        let flag = |b: bool| vec![f64::from(u8::from(b)); hosted];
+        finished = t.max(&flag(finished)) > 0.5;
+        let failed = flag(prepared.is_err());
+        if t.max(&failed) > 0.5 && prepared.is_ok() {
+            prepared = Err(anyhow::anyhow!(
+                "rank 0 could not prepare the part folder of run {} (its error is rank 0's)",
+                spec.id
+            ));
+        }
     }
     if finished {
         return Ok(SingleOutcome::AlreadyFinished);
     }
+    prepared?;
     if root {
-        std::fs::create_dir_all(dir.join("parts"))
-            .with_context(|| format!("creating {}", dir.display()))?;
-        std::fs::create_dir_all(dir.join("failed"))?;
-        let pd = tables::part_dir(dir, &spec.id);
-        if pd.exists() {
-            std::fs::remove_dir_all(&pd).with_context(|| format!("removing {}", pd.display()))?;
-        }
         let prov = Provenance::gather();
         run_one(exp, plan, spec, &prov, jobs, transport)?;
     } else {
         simulate(spec, transport)?;
     }
     Ok(SingleOutcome::Passed)
+}
+
+/// The results folder ready for one run: `parts/` and `failed/` there, the run's unfinished
+/// part folder (of an earlier attempt) removed.
+fn prepare(dir: &Path, spec: &RunSpec) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir.join("parts"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(dir.join("failed"))?;
+    let pd = tables::part_dir(dir, &spec.id);
+    if pd.exists() {
+        std::fs::remove_dir_all(&pd).with_context(|| format!("removing {}", pd.display()))?;
+    }
+    Ok(())
 }
 
 /// An exclusive advisory lock on `<dir>/.lock`, held while the value lives: a second

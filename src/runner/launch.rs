@@ -124,10 +124,10 @@ pub struct Launched<'a> {
 impl<'a> Launched<'a> {
     /// Writes `<results>/launch/manifest.tsv` with every pending simulated run of `todo`.
     pub fn prepare(launch: &'a Launch, exp: &Experiment, todo: &[&RunSpec]) -> Result<Self> {
-        let logs = exp.output.join("launch");
-        std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
         let results = std::path::absolute(&exp.output)
             .with_context(|| format!("making {} absolute", exp.output.display()))?;
+        let logs = results.join("launch");
+        std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
         let experiment = std::path::absolute(&exp.file)
             .with_context(|| format!("making {} absolute", exp.file.display()))?;
         let mut index = HashMap::new();
@@ -192,7 +192,7 @@ impl<'a> Launched<'a> {
         let own = std::fs::metadata(&marker)
             .and_then(|m| m.modified())
             .is_ok_and(|t| t >= since);
-        let tail = log_tail(&log_path, 12);
+        let tail = log_tail(&log_path, 6);
         let error = match (&status, own) {
             (_, true) => {
                 let text = std::fs::read_to_string(&marker).unwrap_or_default();
@@ -217,11 +217,21 @@ impl<'a> Launched<'a> {
     }
 }
 
-/// The last `n` lines of a log file.
+/// What a log says of a failure: its last `n` lines that name an error or a panic (MPI
+/// launchers end a dead job's log with banners), else its last `n` lines.
 fn log_tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let lines: Vec<&str> = text.lines().collect();
-    lines[lines.len().saturating_sub(n)..].join("\n")
+    let telling: Vec<&str> = lines
+        .iter()
+        .copied()
+        .filter(|l| {
+            let l = l.to_ascii_lowercase();
+            l.contains("error") || l.contains("panicked")
+        })
+        .collect();
+    let pick = if telling.is_empty() { &lines } else { &telling };
+    pick[pick.len().saturating_sub(n)..].join("\n")
 }
 
 /// Process slots: a run of R ranks holds R of them (all of them when R is more) while its

@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# Parallel efficiency of the MPI transport: packing-1e5 (experiments/scenes/packing-1e5.toml,
+# its balancing as written) under `mpirun -n 1` and `mpirun -n 2` of `dembal sim --transport
+# mpi`, the two runs one after the other. Efficiency = T1 / (2 T2) on the measured wall time
+# of the step loop (`measured_wall_s`: the slowest process, setup and output excluded). Per
+# run it prints the stage timers (mean over ranks and slowest rank), the communication wait
+# (seconds inside MPI calls: messages plus waiting for the slower rank at collectives), the
+# modelled parallel time (compute only, wait excluded) and the counted one, then where the
+# 2-rank run's time went against the 1-rank run's.
+#
+#   benches/mpi_efficiency.sh [--set KEY=VALUE ...]   e.g. --set end_time=0.002 (a short check)
+#
+# Needs OpenMPI (apt-get install openmpi-bin libopenmpi-dev) and a build with the mpi feature
+# (DEMBAL_BIN, default target/release/dembal, built here when missing or without MPI). The
+# figures are only as good as the cores were free: the load average is printed before and
+# after, and a run on a busy machine says little (two ranks need both cores to themselves).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin=${DEMBAL_BIN:-target/release/dembal}
+scene=${SCENE:-experiments/scenes/packing-1e5.toml}
+if [ ! -x "$bin" ] || ! "$bin" sim --help | grep -q -- '--transport'; then
+  cargo build --release --features mpi
+fi
+root=()
+[ "$(id -u)" = 0 ] && root=(--allow-run-as-root)
+sets=("$@")
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "scene: $scene ${sets[*]}"
+for n in 1 2; do
+  # --bind-to core: each rank on its own core, as on a cluster node; a failed run (e.g. a
+  # wrong --set) stops the bench with mpirun's message.
+  mpirun "${root[@]}" --bind-to core -n "$n" "$bin" sim "$scene" --transport mpi --json -q \
+    "${sets[@]}" >"$tmp/r$n.json" 2>"$tmp/r$n.err" || { cat "$tmp/r$n.err" >&2; exit 1; }
+done
+echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
+python3 - "$tmp/r1.json" "$tmp/r2.json" <<'PY'
+import json, sys
+r = [json.load(open(p)) for p in sys.argv[1:]]
+stages = ["integrate", "forces", "neighbour", "exchange", "other"]
+for s in r:
+    print(f"\n{s['ranks']} rank(s): {s['particles']} particles, {s['steps']} steps, digest {s['state_digest']}")
+    print(f"  measured wall of the steps {s['measured_wall_s']:.3f} s (whole run {s['wall_s']:.3f} s), "
+          f"{s['particle_steps_per_s']:.3e} particle-steps/s")
+    print(f"  communication wait: max {s['comm_wait_max_s']:.3f} s, mean {s['comm_wait_mean_s']:.3f} s "
+          f"({100 * s['comm_wait_mean_s'] / max(s['measured_wall_s'], 1e-300):.1f} % of the wall)")
+    print(f"  modelled parallel {s['modelled_parallel_s']:.3f} s, counted parallel {s['counted_parallel_s']:.3f} s, "
+          f"imbalance mean {s['imbalance_mean']:.3f}, {s['lb_count']} rebalance(s) {s['lb_time_s']:.3f} s")
+    print(f"  {'stage':<10} {'mean s':>9} {'max s':>9}")
+    for st in stages:
+        print(f"  {st:<10} {s[f'stage_{st}_s']:>9.3f} {s[f'stage_{st}_max_s']:>9.3f}")
+one, two = r
+assert one["state_digest"] == two["state_digest"], "2 ranks must give the 1-rank state"
+t1, t2 = one["measured_wall_s"], two["measured_wall_s"]
+print(f"\nspeed-up {t1 / t2:.2f}, parallel efficiency {100 * t1 / (2 * t2):.1f} % (T1 {t1:.3f} s, T2 {t2:.3f} s)")
+# Where the 2-rank run's wall went: each stage's slowest rank against half the 1-rank stage.
+print(f"  {'stage':<10} {'1 rank':>9} {'ideal 2':>9} {'2: max':>9} {'excess':>9}")
+for st in stages:
+    a, b = one[f"stage_{st}_s"], two[f"stage_{st}_max_s"]
+    print(f"  {st:<10} {a:>9.3f} {a / 2:>9.3f} {b:>9.3f} {b - a / 2:>9.3f}")
+print(f"  {'wait':<10} {one['comm_wait_max_s']:>9.3f} {'':>9} {two['comm_wait_max_s']:>9.3f}")
+PY
