@@ -361,7 +361,10 @@ fn slurm_scripts_pass_usr1_on_and_requeue() {
     ));
     assert!(none.contains("2 array script(s)"), "{none}");
     let s0 = read(&sd.join("r2.sbatch"));
-    assert!(!s0.contains("--signal"), "{s0}");
+    assert!(
+        !s0.contains("#SBATCH --signal") && !s0.contains("#SBATCH --requeue"),
+        "{s0}"
+    );
     let bad = dembal(
         dir,
         None,
