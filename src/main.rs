@@ -67,6 +67,11 @@ enum Cmd {
         /// slowest rank). A trace is recorded at this interval unless --trace-every says.
         #[arg(long = "count-window", value_name = "STEPS")]
         count_window: Option<u64>,
+        /// Threads the virtual ranks run on (default: every core,
+        /// `std::thread::available_parallelism`, or DEMBAL_THREADS if set); results are
+        /// bit-identical on any count.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+        threads: Option<u32>,
     },
     /// Run an experiment matrix: every unfinished run, results under results/<name>/.
     Run {
@@ -79,9 +84,14 @@ enum Cmd {
         /// List the runs and their ids (and which finished) without running anything.
         #[arg(long)]
         dry_run: bool,
-        /// Runs at once (threads; each run is single-threaded).
+        /// Runs at once.
         #[arg(long, short, default_value_t = 1)]
         jobs: usize,
+        /// Threads the virtual ranks of each run use (default: the cores shared by the
+        /// jobs, max(1, cores / jobs), or DEMBAL_THREADS if set); results are
+        /// bit-identical on any count.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+        threads: Option<u32>,
         /// Stop starting runs after the first failure.
         #[arg(long)]
         fail_fast: bool,
@@ -357,6 +367,7 @@ fn run(cli: Cli) -> Result<()> {
             trace_every,
             cost_model,
             count_window,
+            threads,
         } => {
             let opts = dembal::sim::SimOptions {
                 quiet,
@@ -368,6 +379,7 @@ fn run(cli: Cli) -> Result<()> {
                     .map(|p| dembal::cost::CostModel::load(&p))
                     .transpose()?,
                 count_window,
+                threads: threads.map(|t| t as usize),
                 ..Default::default()
             };
             if transport == TransportKind::Mpi {
@@ -391,6 +403,7 @@ fn run(cli: Cli) -> Result<()> {
             set,
             dry_run,
             jobs,
+            threads,
             fail_fast,
             output,
             quiet,
@@ -402,6 +415,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             let opts = dembal::runner::ExecOptions {
                 jobs: jobs.max(1),
+                threads: threads.map(|t| t as usize),
                 fail_fast,
                 quiet,
             };

@@ -31,6 +31,7 @@ fn python_reads_the_three_tables() {
         &plan,
         &ExecOptions {
             jobs: 1,
+            threads: None,
             fail_fast: false,
             quiet: true,
         },

@@ -76,6 +76,7 @@ fn setup() -> (tempfile::TempDir, std::path::PathBuf) {
 fn quiet() -> ExecOptions {
     ExecOptions {
         jobs: 2,
+        threads: None,
         fail_fast: false,
         quiet: true,
     }

@@ -521,6 +521,7 @@ fn tables_report_and_dry_run() {
         &plan,
         &ExecOptions {
             jobs: 2,
+            threads: None,
             fail_fast: false,
             quiet: true,
         },
@@ -589,6 +590,7 @@ small = "scenes/small.toml"
     let plan = exp.plan().unwrap();
     let opts = ExecOptions {
         jobs: 2,
+        threads: None,
         fail_fast: false,
         quiet: true,
     };

@@ -31,6 +31,7 @@
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub mod rank;
+mod threads;
 pub mod transport;
 pub mod wire;
 
@@ -43,7 +44,7 @@ use crate::dem::neighbour::{CellGrid, ParticleHistory};
 use crate::dem::walls::WallFrame;
 use crate::dem::{NumericalError, ParticleState, Particles, Physics, V3};
 use crate::util::thread_cpu_time;
-use std::sync::Mutex;
+use threads::Crew;
 use wire::Reader;
 
 /// Cells -> ranks, plus which ranks hold each cell as a ghost cell.
@@ -170,7 +171,8 @@ pub struct Domain<T: Transport = InProcess> {
     /// The next rebuild belongs to a rebalance: its migration and rebuild time are booked on
     /// the balancing event, not on the step.
     lb_pending: bool,
-    threads: usize,
+    /// The threads the ranks' phases run on (`threads`).
+    crew: Crew,
     n_total: usize,
     /// Particles removed so far over all ranks (`n_total` counts every particle inserted).
     removed: u64,
@@ -181,30 +183,6 @@ pub struct Domain<T: Transport = InProcess> {
     /// The clock of the per-rank work figures: thread CPU time for virtual ranks (they share
     /// cores and threads), a wall clock when the transport says each rank owns a process.
     clock: fn() -> f64,
-}
-
-/// Runs `f` on every rank, on up to `threads` threads (ranks are taken one at a time from a
-/// shared queue, so a heavy rank does not hold back a whole chunk).
-fn par<F: Fn(&mut Rank) + Sync>(ranks: &mut [Rank], threads: usize, f: F) {
-    let t = threads.min(ranks.len());
-    if t <= 1 {
-        ranks.iter_mut().for_each(f);
-        return;
-    }
-    let queue = Mutex::new(ranks.iter_mut());
-    let next = || queue.lock().expect("rank queue").next();
-    std::thread::scope(|s| {
-        for _ in 1..t {
-            s.spawn(|| {
-                while let Some(r) = next() {
-                    f(r)
-                }
-            });
-        }
-        while let Some(r) = next() {
-            f(r)
-        }
-    });
 }
 
 /// Seconds of `f` on `clock` (see `Domain::clock`).
@@ -225,7 +203,8 @@ fn wall_now() -> f64 {
 }
 
 impl<T: Transport> Domain<T> {
-    /// An empty domain with the given decomposition; `threads` only changes wall-clock speed.
+    /// An empty domain with the given decomposition; its hosted ranks run on up to `threads`
+    /// threads, which changes the wall-clock speed only (see `threads`).
     pub fn new(phys: Physics, decomp: Decomposition, transport: T, threads: usize) -> Self {
         assert_eq!(
             decomp.ranks,
@@ -234,7 +213,8 @@ impl<T: Transport> Domain<T> {
         );
         let ngrid = phys.neighbour_grid();
         let frames = phys.frames(0.0);
-        let ranks = transport.hosted().map(|r| Rank::new(r as u32)).collect();
+        let ranks: Vec<Rank> = transport.hosted().map(|r| Rank::new(r as u32)).collect();
+        let crew = Crew::new(threads, ranks.len());
         let clock = if transport.wall_clocks() {
             wall_now
         } else {
@@ -254,13 +234,18 @@ impl<T: Transport> Domain<T> {
             dirty: true,
             rebuild_due: true,
             lb_pending: false,
-            threads: threads.max(1),
+            crew,
             n_total: 0,
             removed: 0,
             removed_mass: 0.0,
             trace: None,
             clock,
         }
+    }
+
+    /// Threads the hosted ranks run on (the request capped at the rank count).
+    pub fn threads(&self) -> usize {
+        self.crew.threads()
     }
 
     fn local(&self, rank: u32) -> Option<usize> {
@@ -316,7 +301,7 @@ impl<T: Transport> Domain<T> {
         if built {
             self.rebuild_phases();
         } else {
-            par(&mut self.ranks, self.threads, |r| {
+            self.crew.each(&mut self.ranks, |r| {
                 r.apply_needed();
                 r.pack_kinematics();
             });
@@ -335,7 +320,10 @@ impl<T: Transport> Domain<T> {
         let dirty = self.dirty;
         let clock = self.clock;
         let phys = &self.phys;
-        par(&mut self.ranks, self.threads, |r| {
+        // The last step's heaviest ranks are handed out first in this step's phases.
+        let last: Vec<f64> = self.ranks.iter().map(|r| r.work.cpu_s).collect();
+        self.crew.reorder(|k| last[k]);
+        self.crew.each(&mut self.ranks, |r| {
             r.work = RankWork::default();
             r.lb_migration_s = 0.0;
             r.lb_rebuild_s = 0.0;
@@ -361,7 +349,7 @@ impl<T: Transport> Domain<T> {
     pub fn cell_counts(&mut self) -> Vec<u32> {
         let clock = self.clock;
         let grid = &self.decomp.grid;
-        par(&mut self.ranks, self.threads, |r| {
+        self.crew.each(&mut self.ranks, |r| {
             let (_, t) = cpu(clock, || r.encode_counts(grid));
             r.work.stages.other += t;
         });
@@ -581,7 +569,7 @@ impl<T: Transport> Domain<T> {
         let clock = self.clock;
         let decomp = &self.decomp;
         let removal = self.phys.removal_box();
-        par(&mut self.ranks, self.threads, |r| {
+        self.crew.each(&mut self.ranks, |r| {
             let (_, t) = cpu(clock, || {
                 r.outbox.clear();
                 // Particles that left the scene (out of the silo, through a gap) are dropped
@@ -599,7 +587,7 @@ impl<T: Transport> Domain<T> {
         self.exchange();
         let ngrid = &self.ngrid;
         let decomp = &self.decomp;
-        par(&mut self.ranks, self.threads, |r| {
+        self.crew.each(&mut self.ranks, |r| {
             let (_, t) = cpu(clock, || r.unpack_migrants(ngrid));
             let (_, t2) = cpu(clock, || r.pack_ghosts(decomp));
             if lb {
@@ -633,7 +621,7 @@ impl<T: Transport> Domain<T> {
         let clock = self.clock;
         let (phys, ngrid, frames, decomp) =
             (&self.phys, &self.ngrid, &self.frames[..], &self.decomp);
-        par(&mut self.ranks, self.threads, |r| {
+        self.crew.each(&mut self.ranks, |r| {
             if built {
                 let (_, t) = cpu(clock, || {
                     r.unpack_ghosts();

@@ -114,6 +114,9 @@ pub fn calibrate(
                     quiet: true,
                     vtu: Some(false),
                     collect_samples: true,
+                    // One thread, as the committed model was fitted: ranks running side by
+                    // side share the caches and the memory bus, which their CPU clocks see.
+                    threads: Some(1),
                     ..Default::default()
                 },
             )

@@ -1,5 +1,5 @@
-//! Executing a plan: skip what finished, run the rest on `--jobs` threads (each run
-//! single-threaded), write each run's part files (runs part last), record failures, merge.
+//! Executing a plan: skip what finished, run the rest on `--jobs` threads (each run's
+//! virtual ranks on `--threads` more, by default the jobs' share of the cores), write each run's part files (runs part last), record failures, merge.
 //! A run simulates its scene, or replays it on a trace (`RunKind::Replay`): both write the
 //! same runs and lb_events parts, with `mode` saying which; a replay has no steps rows.
 //!
@@ -25,6 +25,8 @@ use std::time::Instant;
 #[derive(Clone, Debug)]
 pub struct ExecOptions {
     pub jobs: usize,
+    /// Threads of each run's virtual ranks; `None`: `sim::default_threads(jobs)`.
+    pub threads: Option<usize>,
     pub fail_fast: bool,
     /// No progress output (failures are still printed).
     pub quiet: bool,
@@ -133,6 +135,9 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
     let passed = AtomicUsize::new(0);
     let started = AtomicUsize::new(0);
     let jobs = opts.jobs.max(1).min(todo.len().max(1));
+    let threads = opts
+        .threads
+        .unwrap_or_else(|| sim::default_threads(opts.jobs));
     std::thread::scope(|s| {
         for _ in 0..jobs {
             s.spawn(|| loop {
@@ -146,7 +151,7 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
                 let steps = crate::util::steps_in(spec.scene.end_time, spec.scene.phys.dt);
                 let line = reporter.run_started(&spec.id, &label, steps);
                 let t = Instant::now();
-                let result = run_one(exp, plan, spec, &prov, opts.jobs);
+                let result = run_one(exp, plan, spec, &prov, opts.jobs, threads);
                 let secs = t.elapsed().as_secs_f64();
                 match result {
                     Ok(()) => {
@@ -205,7 +210,7 @@ pub fn run_planned(exp: &Experiment, plan: &Plan, spec: &RunSpec) -> anyhow::Res
         std::fs::remove_dir_all(&pd).with_context(|| format!("removing {}", pd.display()))?;
     }
     let prov = Provenance::gather();
-    run_one(exp, plan, spec, &prov, 1)?;
+    run_one(exp, plan, spec, &prov, 1, sim::default_threads(1))?;
     Ok(SingleOutcome::Passed)
 }
 
@@ -238,6 +243,7 @@ fn run_one(
     spec: &RunSpec,
     prov: &Provenance,
     jobs: usize,
+    threads: usize,
 ) -> anyhow::Result<()> {
     let dir = exp.output.as_path();
     let started = utc_now();
@@ -245,6 +251,7 @@ fn run_one(
     let opts = SimOptions {
         quiet: true,
         vtu: Some(false),
+        threads: Some(threads),
         ..Default::default()
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &spec.kind {
@@ -279,6 +286,7 @@ fn run_one(
                 spec,
                 prov,
                 jobs,
+                threads,
                 &started,
                 t.elapsed().as_secs_f64(),
                 &out,
@@ -329,6 +337,7 @@ fn write_run(
     spec: &RunSpec,
     prov: &Provenance,
     jobs: usize,
+    threads: usize,
     started: &str,
     run_wall_s: f64,
     out: &Output,
@@ -353,6 +362,7 @@ fn write_run(
     run.str("scene_file", spec.scene_file.display().to_string());
     run.str("sim_command", spec.sim_command());
     run.push("jobs", Cell::Int(jobs as i64));
+    run.push("threads", Cell::Int(threads as i64));
     run.push_json(&out.summary()?);
     run.push("run_wall_s", Cell::Float(run_wall_s));
     provenance_cells(&mut run, &prov, started);

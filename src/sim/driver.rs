@@ -2,7 +2,7 @@
 //! series at `output.every`, writes VTU and grid frames at `output.vtu_every`, draws the rank
 //! pictures asked for, shows progress and makes the summary.
 
-use super::{rank_threads, SimError, SimOptions, SimOutcome, Simulation};
+use super::{default_threads, SimError, SimOptions, SimOutcome, Simulation};
 use crate::config::Scene;
 use crate::domain::{InProcess, Transport};
 use crate::output::grid::GridSeries;
@@ -13,14 +13,11 @@ use crate::util::steps_in;
 use std::path::Path;
 use std::time::Instant;
 
-/// Runs a scene on `balance.ranks` virtual ranks (one rank: one subdomain, no ghosts).
+/// Runs a scene on `balance.ranks` virtual ranks (one rank: one subdomain, no ghosts), on
+/// `opts.threads` threads (default: `default_threads(1)`).
 pub fn run(scene: &Scene, opts: &SimOptions) -> Result<SimOutcome, SimError> {
-    run_with(
-        scene,
-        opts,
-        InProcess::new(scene.balance.ranks),
-        rank_threads(),
-    )
+    let threads = opts.threads.unwrap_or_else(|| default_threads(1));
+    run_with(scene, opts, InProcess::new(scene.balance.ranks), threads)
 }
 
 /// Runs a scene on `transport` (its rank count must be `balance.ranks`). Every process of a

@@ -63,6 +63,8 @@ pub struct SimOptions {
     /// Keep every rank's counts and measured stage seconds of every sampling interval
     /// (`SimOutcome::samples`, for `dembal calibrate`).
     pub collect_samples: bool,
+    /// Threads the virtual ranks run on (`--threads`); `None`: `default_threads(1)`.
+    pub threads: Option<usize>,
 }
 
 pub struct SimOutcome {
@@ -81,14 +83,20 @@ pub struct SimOutcome {
 /// A trace is recorded at the same interval by default, so its replays count alike.
 pub const DEFAULT_COUNT_WINDOW: u64 = 100;
 
-/// Threads the virtual ranks run on: `DEMBAL_THREADS` if set, else 1. Only wall-clock speed
-/// depends on it; every rank's work is measured on its own thread's CPU clock. One is the
-/// default because the ranks meet at a barrier a few times per step: on the shared 2-core
-/// machine, packing-10k on 8 ranks took 2.8 s wall on one thread and 8.9 s on two (load 6).
-pub fn rank_threads() -> usize {
-    std::env::var("DEMBAL_THREADS")
+/// Threads the virtual ranks of one run get by default when `jobs` runs share this machine:
+/// `DEMBAL_THREADS` if set (tests and scripts pin it), else max(1, cores / jobs), the cores
+/// being `std::thread::available_parallelism`. So `dembal sim` uses every core, and `dembal
+/// run --jobs J` gives each of its J runs an equal share instead of J x cores threads
+/// fighting for the cores (the ranks meet a few times per step, and a rank whose thread was
+/// preempted holds every other back). Only the wall clock depends on it: states, counted
+/// times and each rank's measured CPU seconds are the same on any thread count.
+pub fn default_threads(jobs: usize) -> usize {
+    if let Some(t) = std::env::var("DEMBAL_THREADS")
         .ok()
-        .and_then(|v| v.parse::<usize>().ok())
-        .unwrap_or(1)
-        .max(1)
+        .and_then(|v| v.trim().parse::<usize>().ok())
+    {
+        return t.max(1);
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    (cores / jobs.max(1)).max(1)
 }

@@ -5,7 +5,7 @@
 
 use super::insertion::Inserter;
 use super::ledger::{rank_rows, Ledger};
-use super::{rank_threads, LbEvent, SimError};
+use super::{default_threads, LbEvent, SimError};
 use crate::balance::{Balancer, Costs, WeightModel};
 use crate::config::Scene;
 use crate::dem::neighbour::CellGrid;
@@ -35,7 +35,7 @@ pub struct Simulation<'a, T: Transport = InProcess> {
 
 impl<'a> Simulation<'a> {
     pub fn new(scene: &'a Scene) -> Result<Self, SimError> {
-        Self::with_threads(scene, rank_threads())
+        Self::with_threads(scene, default_threads(1))
     }
 
     pub fn with_threads(scene: &'a Scene, threads: usize) -> Result<Self, SimError> {
