@@ -2,9 +2,10 @@
 //! partitioner, weight and scheme give particle states bit-identical to one rank at every
 //! step, including the steps right after a rebalance and its migration; contact history
 //! crosses ranks with its particle; the dynamic scheme rebalances only when its criterion
-//! holds.
+//! holds. The ranks run on 1, 2 or 3 threads in turn, and a run on several threads gives the
+//! one-thread run's states, balancing events and counted work bit for bit.
 
-use dembal::balance::{dynamic_criterion, Balancer, Due, Scheme, WeightModel, Weights};
+use dembal::balance::{dynamic_criterion, Balancer, Due, LbEvent, Scheme, WeightModel, Weights};
 use dembal::config::scene::parse_scene;
 use dembal::dem::neighbour::CellGrid;
 use dembal::domain::{Decomposition, Domain, InProcess};
@@ -46,33 +47,102 @@ pub(crate) fn bed() -> SceneToml {
 
 const STEPS: u64 = 2000;
 
-/// The digest after every step (plus the balancing steps and migrations seen).
-fn digests(sets: &[String]) -> (Vec<String>, usize, u64) {
+/// What a run on the bed did, step by step: the digest after every step, the balancing
+/// events, the particles migrated, every rank's counted work of every step, and the ranks'
+/// measured CPU seconds summed over the run.
+struct Run {
+    digests: Vec<String>,
+    lb_events: Vec<LbEvent>,
+    migrated: u64,
+    counted: Vec<Vec<[u64; 14]>>,
+    counted_s: f64,
+    rank_cpu_s: f64,
+}
+
+/// One rank's counted work of a step: every counter of its `RankWork` (no clock).
+fn counters(w: &dembal::domain::RankWork) -> [u64; 14] {
+    [
+        w.owned as u64,
+        w.ghosts as u64,
+        w.pair_checks,
+        w.contacts,
+        w.wall_contacts,
+        w.wall_checks,
+        w.messages,
+        w.cells as u64,
+        w.peers as u64,
+        w.binned,
+        w.listed,
+        w.build_checks,
+        w.bytes,
+        w.migrants,
+    ]
+}
+
+/// A balancing event without its clocks: everything that must not depend on threads.
+fn counted_event(e: &LbEvent) -> String {
+    format!(
+        "{} {} {} {:?} {:?} {:?} {} {} {} {} {} {:?}",
+        e.step,
+        e.time,
+        e.reason,
+        e.imbalance_before,
+        e.imbalance_after,
+        e.spread_before,
+        e.migrated_particles,
+        e.moved_cells,
+        e.rebuilt_particles,
+        e.migrants_max,
+        e.rebuilt_max,
+        e.counted_s
+    )
+}
+
+/// The bed under `sets` on `threads` threads.
+fn run(sets: &[String], threads: usize) -> Run {
     let sc = parse_scene("<bed>", &bed().toml(), sets).unwrap_or_else(|e| panic!("{e}"));
-    let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
-    let mut out = Vec::with_capacity(STEPS as usize);
-    let mut migrated = 0;
+    let mut sim = Simulation::with_threads(&sc, threads).expect("simulation");
+    assert_eq!(sim.dom.threads(), threads.min(sc.balance.ranks));
+    let mut out = Run {
+        digests: Vec::with_capacity(STEPS as usize),
+        lb_events: Vec::new(),
+        migrated: 0,
+        counted: Vec::with_capacity(STEPS as usize),
+        counted_s: 0.0,
+        rank_cpu_s: 0.0,
+    };
     for _ in 0..STEPS {
         let o = sim.step().unwrap_or_else(|e| panic!("{sets:?}: {e}"));
-        migrated += o.migrated;
-        out.push(sim.digest());
+        out.migrated += o.migrated;
+        out.digests.push(sim.digest());
+        out.counted
+            .push(sim.dom.ranks.iter().map(|r| counters(&r.work)).collect());
     }
-    (out, sim.lb_events.len(), migrated)
+    out.lb_events = std::mem::take(&mut sim.lb_events);
+    out.counted_s = sim.ledger.counted_s();
+    out.rank_cpu_s = sim.ledger.rank_cpu_s;
+    out
+}
+
+/// The digest after every step (plus the balancing steps and migrations seen).
+fn digests(sets: &[String], threads: usize) -> (Vec<String>, usize, u64) {
+    let r = run(sets, threads);
+    (r.digests, r.lb_events.len(), r.migrated)
 }
 
 fn reference() -> &'static Vec<String> {
     static REF: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
-    REF.get_or_init(|| digests(&[]).0)
+    REF.get_or_init(|| digests(&[], 1).0)
 }
 
-fn assert_same(sets: &[String]) -> (usize, u64) {
+fn assert_same(sets: &[String], threads: usize) -> (usize, u64) {
     let r = reference();
-    let (d, events, migrated) = digests(sets);
+    let (d, events, migrated) = digests(sets, threads);
     for (k, (a, b)) in r.iter().zip(&d).enumerate() {
         assert_eq!(
             a,
             b,
-            "{sets:?}: state differs from one rank at step {}",
+            "{sets:?} on {threads} thread(s): state differs from one rank at step {}",
             k + 1
         );
     }
@@ -118,13 +188,15 @@ pub(crate) fn decompositions(
     out
 }
 
-/// Every partitioner x every scheme, with the rank count (2, 3, 7, 16) and the weight model
-/// rotated, each compared with one rank at every one of 2000 steps.
+/// Every partitioner x every scheme, with the rank count (2, 3, 7, 16), the weight model and
+/// the thread count (1, 2, 3) rotated, each compared with one rank on one thread at every
+/// one of 2000 steps.
 #[test]
 fn any_decomposition_gives_the_one_rank_states() {
     let mut n = 0;
     for (p, s, r, w) in decompositions(&[2, 3, 7, 16]) {
-        let (events, migrated) = assert_same(&sets(r, p, w, s));
+        let threads = [1, 2, 3][n % 3];
+        let (events, migrated) = assert_same(&sets(r, p, w, s), threads);
         match s {
             "none" => assert_eq!(events, 0),
             "once" => assert_eq!(events, 1, "{p} {s}"),
@@ -141,7 +213,53 @@ fn any_decomposition_gives_the_one_rank_states() {
 /// lists are rebuilt, never the forces).
 #[test]
 fn one_rank_with_frequent_balancing_matches() {
-    assert_same(&sets(1, "sfc-hilbert", "linear", "frequent"));
+    assert_same(&sets(1, "sfc-hilbert", "linear", "frequent"), 1);
+}
+
+/// Threads change nothing but the wall clock: the same decomposition on 1, 2 and 4 threads
+/// (more threads than cores too) gives the same state after every step, the same balancing
+/// events (all but their clocks), every rank's counted work of every step and the counted
+/// time bit for bit; and each rank's measured CPU seconds stay its own (summed over the run,
+/// the same order of magnitude on any thread count, not zero, not counted twice).
+#[test]
+fn threads_give_the_one_thread_states_events_and_counted_work() {
+    for (p, s, r, w) in [
+        ("metis-kway", "dynamic", 7, "quadratic"),
+        ("rcb", "frequent", 16, "linear"),
+    ] {
+        let sets = sets(r, p, w, s);
+        let one = run(&sets, 1);
+        assert!(
+            !one.lb_events.is_empty(),
+            "{p} {s}: no rebalance to compare"
+        );
+        for threads in [2, 4] {
+            let many = run(&sets, threads);
+            let what = format!("{p} {s} R={r} on {threads} threads");
+            for (k, (a, b)) in one.digests.iter().zip(&many.digests).enumerate() {
+                assert_eq!(a, b, "{what}: state differs at step {}", k + 1);
+            }
+            assert_eq!(one.digests.len(), many.digests.len());
+            let events = |r: &Run| r.lb_events.iter().map(counted_event).collect::<Vec<_>>();
+            assert_eq!(events(&one), events(&many), "{what}: balancing events");
+            assert_eq!(one.migrated, many.migrated, "{what}: migrants");
+            for (k, (a, b)) in one.counted.iter().zip(&many.counted).enumerate() {
+                assert_eq!(a, b, "{what}: the ranks' counted work at step {}", k + 1);
+            }
+            assert_eq!(
+                one.counted_s.to_bits(),
+                many.counted_s.to_bits(),
+                "{what}: counted time"
+            );
+            let ratio = many.rank_cpu_s / one.rank_cpu_s;
+            assert!(
+                (0.25..4.0).contains(&ratio),
+                "{what}: the ranks' CPU seconds {} against {} on one thread",
+                many.rank_cpu_s,
+                one.rank_cpu_s
+            );
+        }
+    }
 }
 
 /// Two particles in sliding contact across a cell boundary; mid-contact, a hand-made
@@ -287,7 +405,7 @@ fn dynamic_scheme_rebalances_only_when_the_criterion_holds() {
         let mut s = sets(4, "sfc-morton", "linear", "dynamic");
         s.push(format!("balance.threshold={threshold}"));
         let sc = parse_scene("<bed>", &bed().toml(), &s).expect("scene");
-        let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
+        let mut sim = Simulation::with_threads(&sc, 2).expect("simulation");
         for _ in 0..300 {
             sim.step().expect("step");
         }

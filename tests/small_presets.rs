@@ -2,7 +2,7 @@
 //! through the decomposition: every partitioner x every scheme on several virtual ranks, each
 //! compared with one rank (ARCHITECTURE.md invariant 1) at a checkpoint every 250 steps, with the
 //! drum's mantle and caps and the V-blender's vessel rotating and the silo's stopper removed
-//! mid-run. The presets are the files a user runs, shrunk only in particle count, filling
+//! mid-run; the runs take 1, 2 or 3 threads in turn. The presets are the files a user runs, shrunk only in particle count, filling
 //! region and time (the `--set` overrides below) so the 63 runs take seconds, not hours.
 
 use dembal::config::scene::load_scene;
@@ -64,12 +64,12 @@ struct Trace {
     max_speed: f64,
 }
 
-fn trace(name: &str, extra: &[String]) -> Trace {
+fn trace(name: &str, extra: &[String], threads: usize) -> Trace {
     let mut sets = shrink(name);
     sets.extend_from_slice(extra);
     let sc = load_scene(&preset(name), &sets).unwrap_or_else(|e| panic!("{e}"));
     let steps = (sc.end_time / sc.phys.dt).round() as u64;
-    let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
+    let mut sim = Simulation::with_threads(&sc, threads).expect("simulation");
     let mut digests = Vec::new();
     let mut migrated = 0;
     for k in 1..=steps {
@@ -98,7 +98,7 @@ fn trace(name: &str, extra: &[String]) -> Trace {
 fn check_preset(name: &str) {
     let base = load_scene(&preset(name), &shrink(name)).unwrap_or_else(|e| panic!("{e}"));
     let (dt, end) = (base.phys.dt, base.end_time);
-    let reference = trace(name, &["balance.ranks=1".into()]);
+    let reference = trace(name, &["balance.ranks=1".into()], 1);
     assert!(
         reference.max_speed > 0.05,
         "{name}: nothing moves (max speed {})",
@@ -107,13 +107,22 @@ fn check_preset(name: &str) {
     // Runs in which some particle changed rank: not every one must (a symmetric split of
     // the V-blender at R = 2 keeps both arms whole), but most must, or nothing was tested.
     let mut migrating = 0;
-    for (p, s, r, w) in crate::invariance::decompositions(&[2, 3, 5, 8]) {
+    for (i, (p, s, r, w)) in crate::invariance::decompositions(&[2, 3, 5, 8])
+        .into_iter()
+        .enumerate()
+    {
         // A rebalance (or a dynamic check) every 100 steps, `once` a third of the way in.
-        let t = trace(name, &balance_sets(r, p, w, s, 100.0 * dt, end / 3.0, 0.2));
+        let threads = [2, 1, 3][i % 3];
+        let t = trace(
+            name,
+            &balance_sets(r, p, w, s, 100.0 * dt, end / 3.0, 0.2),
+            threads,
+        );
         for (k, (a, b)) in reference.digests.iter().zip(&t.digests).enumerate() {
             assert_eq!(
                 a, b,
-                "{name} {p} {s} {w} R={r}: state differs from one rank at checkpoint {k}"
+                "{name} {p} {s} {w} R={r} on {threads} thread(s): state differs from one rank \
+                 at checkpoint {k}"
             );
         }
         assert_eq!(t.digests.len(), reference.digests.len());
