@@ -185,14 +185,6 @@ pub struct Domain<T: Transport = InProcess> {
     clock: fn() -> f64,
 }
 
-/// Seconds of `f` on `clock` (see `Domain::clock`).
-#[inline]
-fn cpu<R>(clock: fn() -> f64, f: impl FnOnce() -> R) -> (R, f64) {
-    let t0 = clock();
-    let r = f();
-    (r, clock() - t0)
-}
-
 /// Monotonic wall-clock seconds since the first call (the per-rank clock under MPI).
 fn wall_now() -> f64 {
     static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
@@ -301,7 +293,7 @@ impl<T: Transport> Domain<T> {
         if built {
             self.rebuild_phases();
         } else {
-            self.crew.each(&mut self.ranks, |r| {
+            self.crew.each(&mut self.ranks, self.clock, |r, _| {
                 r.apply_needed();
                 r.pack_kinematics();
             });
@@ -323,20 +315,18 @@ impl<T: Transport> Domain<T> {
         // The last step's heaviest ranks are handed out first in this step's phases.
         let last: Vec<f64> = self.ranks.iter().map(|r| r.work.cpu_s).collect();
         self.crew.reorder(|k| last[k]);
-        self.crew.each(&mut self.ranks, |r| {
+        self.crew.each(&mut self.ranks, clock, |r, lap| {
             r.work = RankWork::default();
             r.lb_migration_s = 0.0;
             r.lb_rebuild_s = 0.0;
             r.lb_migrants = 0;
             r.lb_rebuilt = 0;
-            let (_, t) = cpu(clock, || r.d2 = r.store.kick_drift(phys));
-            r.work.stages.integrate += t;
+            r.d2 = r.store.kick_drift(phys);
+            r.work.stages.integrate += lap.lap();
             if !dirty {
-                let (_, t) = cpu(clock, || {
-                    r.apply_needed();
-                    r.pack_kinematics();
-                });
-                r.work.stages.exchange += t;
+                r.apply_needed();
+                r.pack_kinematics();
+                r.work.stages.exchange += lap.lap();
             }
         });
         let d2: Vec<f64> = self.ranks.iter().map(|r| r.d2).collect();
@@ -349,9 +339,9 @@ impl<T: Transport> Domain<T> {
     pub fn cell_counts(&mut self) -> Vec<u32> {
         let clock = self.clock;
         let grid = &self.decomp.grid;
-        self.crew.each(&mut self.ranks, |r| {
-            let (_, t) = cpu(clock, || r.encode_counts(grid));
-            r.work.stages.other += t;
+        self.crew.each(&mut self.ranks, clock, |r, lap| {
+            r.encode_counts(grid);
+            r.work.stages.other += lap.lap();
         });
         let local: Vec<Vec<u8>> = self
             .ranks
@@ -569,15 +559,14 @@ impl<T: Transport> Domain<T> {
         let clock = self.clock;
         let decomp = &self.decomp;
         let removal = self.phys.removal_box();
-        self.crew.each(&mut self.ranks, |r| {
-            let (_, t) = cpu(clock, || {
-                r.outbox.clear();
-                // Particles that left the scene (out of the silo, through a gap) are dropped
-                // with their history before anything is migrated or binned.
-                r.detach();
-                r.remove_outside(removal);
-                r.pack_migrants(decomp);
-            });
+        self.crew.each(&mut self.ranks, clock, |r, lap| {
+            r.outbox.clear();
+            // Particles that left the scene (out of the silo, through a gap) are dropped
+            // with their history before anything is migrated or binned.
+            r.detach();
+            r.remove_outside(removal);
+            r.pack_migrants(decomp);
+            let t = lap.lap();
             if lb {
                 r.lb_migration_s += t;
             } else {
@@ -587,9 +576,11 @@ impl<T: Transport> Domain<T> {
         self.exchange();
         let ngrid = &self.ngrid;
         let decomp = &self.decomp;
-        self.crew.each(&mut self.ranks, |r| {
-            let (_, t) = cpu(clock, || r.unpack_migrants(ngrid));
-            let (_, t2) = cpu(clock, || r.pack_ghosts(decomp));
+        self.crew.each(&mut self.ranks, clock, |r, lap| {
+            r.unpack_migrants(ngrid);
+            let t = lap.lap();
+            r.pack_ghosts(decomp);
+            let t2 = lap.lap();
             if lb {
                 r.lb_migration_s += t;
                 r.lb_rebuild_s += t2;
@@ -621,13 +612,12 @@ impl<T: Transport> Domain<T> {
         let clock = self.clock;
         let (phys, ngrid, frames, decomp) =
             (&self.phys, &self.ngrid, &self.frames[..], &self.decomp);
-        self.crew.each(&mut self.ranks, |r| {
+        self.crew.each(&mut self.ranks, clock, |r, lap| {
             if built {
-                let (_, t) = cpu(clock, || {
-                    r.unpack_ghosts();
-                    r.build(phys, ngrid, frames);
-                    r.request_needed();
-                });
+                r.unpack_ghosts();
+                r.build(phys, ngrid, frames);
+                r.request_needed();
+                let t = lap.lap();
                 if lb {
                     r.lb_rebuild_s += t;
                     r.lb_rebuilt = r.store.p.len() as u64;
@@ -639,11 +629,11 @@ impl<T: Transport> Domain<T> {
                 }
             }
             if !built {
-                let (_, t) = cpu(clock, || r.unpack_kinematics());
-                r.work.stages.exchange += t;
+                r.unpack_kinematics();
+                r.work.stages.exchange += lap.lap();
             }
-            let (_, t) = cpu(clock, || r.forces_kick(phys, frames, kick));
-            r.work.stages.forces += t;
+            r.forces_kick(phys, frames, kick);
+            r.work.stages.forces += lap.lap();
             r.work.cpu_s = r.work.stages.total();
             r.work.owned = r.store.p.n_owned;
             r.work.ghosts = r.store.p.n_ghost();

@@ -8,6 +8,10 @@
 //! runs it and whichever ranks run beside it; every reduction across ranks happens after the
 //! phase, on the calling thread, in rank order. A rank's call runs from start to end on one
 //! thread, so its thread CPU clock measures that rank's work only.
+//!
+//! The clock is read once per boundary between stages (`Lap`), not twice per stage: reading
+//! a thread's CPU clock is a system call, and on the small ranks of the drum (700 particles)
+//! the reads took a fifth of the step.
 
 use super::Rank;
 use std::sync::Mutex;
@@ -57,10 +61,17 @@ impl Crew {
     }
 
     /// Runs `f` on every rank: on the calling thread alone, or on it and the pool's workers,
-    /// each taking the next rank from a shared queue until none is left.
-    pub(super) fn each<F: Fn(&mut Rank) + Sync>(&self, ranks: &mut [Rank], f: F) {
+    /// each taking the next rank from a shared queue until none is left. `f` gets the
+    /// thread's `Lap` on `clock`, started when the thread joined the phase.
+    pub(super) fn each<F: Fn(&mut Rank, &mut Lap) + Sync>(
+        &self,
+        ranks: &mut [Rank],
+        clock: fn() -> f64,
+        f: F,
+    ) {
         let Some(pool) = self.pool.as_ref().filter(|_| ranks.len() > 1) else {
-            ranks.iter_mut().for_each(f);
+            let mut lap = Lap::start(clock);
+            ranks.iter_mut().for_each(|r| f(r, &mut lap));
             return;
         };
         let n = ranks.len();
@@ -76,8 +87,9 @@ impl Crew {
         let queue = Mutex::new(queue.into_iter());
         let next = || queue.lock().expect("rank queue").next();
         let work = || {
+            let mut lap = Lap::start(clock);
             while let Some(r) = next() {
-                f(r)
+                f(r, &mut lap)
             }
         };
         pool.in_place_scope(|s| {
@@ -86,5 +98,32 @@ impl Crew {
             }
             work();
         });
+    }
+}
+
+/// One thread's clock, read once per boundary: each `lap` is the seconds since the previous
+/// one (or since the start). A rank's first lap of a phase also holds the few instructions
+/// between ranks (taking it from the queue, the previous rank's counters), so the laps of a
+/// thread add up to its whole time in the phase.
+pub(super) struct Lap {
+    clock: fn() -> f64,
+    last: f64,
+}
+
+impl Lap {
+    pub(super) fn start(clock: fn() -> f64) -> Self {
+        Lap {
+            clock,
+            last: clock(),
+        }
+    }
+
+    /// Seconds since the last lap.
+    #[inline]
+    pub(super) fn lap(&mut self) -> f64 {
+        let now = (self.clock)();
+        let t = now - self.last;
+        self.last = now;
+        t
     }
 }
