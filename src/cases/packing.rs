@@ -2,7 +2,6 @@
 //! surface, measured by sampling a fine lattice of points and testing them against the spheres.
 
 use super::{max_diameter, Metrics};
-use crate::dem::neighbour::CellGrid;
 use crate::dem::{Particles, V3};
 
 /// Distance from the walls (and from the bed surface) excluded from the core, in diameters.
@@ -47,46 +46,56 @@ pub fn metrics(p: &Particles, bounds: (V3, V3)) -> Metrics {
         m.insert("core_solid_fraction".into(), f64::NAN);
         return m;
     }
-    let grid = CellGrid::new(lo - V3::repeat(d), hi + V3::repeat(d), d);
-    let mut cells: Vec<Vec<usize>> = vec![Vec::new(); grid.n_cells()];
-    for i in 0..n {
-        cells[grid.cell_of(&p.pos[i])].push(i);
-    }
     // Spacing d/6, coarsened for large beds so the estimate stays a few million samples
     // (sampling error ~ 1/sqrt(samples), already well below 1e-3 there).
     let vol = (0..3).map(|k| hi[k] - lo[k]).product::<f64>();
     let h = (d / SAMPLES_PER_DIAMETER).max((vol / MAX_SAMPLES).cbrt());
     let counts = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / h).floor() as usize);
-    let mut inside = 0u64;
-    let mut total = 0u64;
-    for iz in 0..counts[2] {
-        for iy in 0..counts[1] {
-            for ix in 0..counts[0] {
-                let q = lo
-                    + V3::new(
-                        (ix as f64 + 0.5) * h,
-                        (iy as f64 + 0.5) * h,
-                        (iz as f64 + 0.5) * h,
-                    );
-                total += 1;
-                let c = grid.coords(&q);
-                let mut hit = false;
-                'search: for z in c[2].saturating_sub(1)..=(c[2] + 1).min(grid.dims[2] - 1) {
-                    for y in c[1].saturating_sub(1)..=(c[1] + 1).min(grid.dims[1] - 1) {
-                        for x in c[0].saturating_sub(1)..=(c[0] + 1).min(grid.dims[0] - 1) {
-                            for &i in &cells[grid.index([x, y, z])] {
-                                if (p.pos[i] - q).norm_squared() < p.radius[i] * p.radius[i] {
-                                    hit = true;
-                                    break 'search;
-                                }
-                            }
-                        }
+    let total = (counts[0] * counts[1] * counts[2]) as u64;
+    // A sample is inside when some particle contains it. Each particle marks the samples of
+    // its bounding box (one sample of margin), with the same point and the same test as a
+    // search from every sample would make, so the count is the same; the per-sample search
+    // through a cell list cost as much as the whole step loop of a dense bed.
+    let point = |ix: usize, iy: usize, iz: usize| {
+        lo + V3::new(
+            (ix as f64 + 0.5) * h,
+            (iy as f64 + 0.5) * h,
+            (iz as f64 + 0.5) * h,
+        )
+    };
+    let mut hit = vec![false; total as usize];
+    for i in 0..n {
+        let (c, r) = (p.pos[i], p.radius[i]);
+        let mut range = [(0usize, 0usize); 3];
+        let mut empty = false;
+        for k in 0..3 {
+            let a = ((c[k] - r - lo[k]) / h - 0.5).floor() - 1.0;
+            let b = ((c[k] + r - lo[k]) / h - 0.5).ceil() + 1.0;
+            if !(a.is_finite() && b.is_finite()) || b < 0.0 || a > (counts[k] as f64 - 1.0) {
+                empty = true;
+                break;
+            }
+            range[k] = (
+                a.max(0.0) as usize,
+                (b as usize).min(counts[k].saturating_sub(1)),
+            );
+        }
+        if empty || counts.contains(&0) {
+            continue;
+        }
+        for iz in range[2].0..=range[2].1 {
+            for iy in range[1].0..=range[1].1 {
+                let row = (iz * counts[1] + iy) * counts[0];
+                for ix in range[0].0..=range[0].1 {
+                    let s = &mut hit[row + ix];
+                    if !*s && (c - point(ix, iy, iz)).norm_squared() < r * r {
+                        *s = true;
                     }
                 }
-                inside += hit as u64;
             }
         }
     }
+    let inside = hit.iter().filter(|&&x| x).count() as u64;
     m.insert(
         "core_solid_fraction".into(),
         inside as f64 / total.max(1) as f64,
