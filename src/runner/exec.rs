@@ -1,5 +1,6 @@
-//! Executing a plan: skip what finished, run the rest on `--jobs` threads (each run
-//! single-threaded), write each run's part files (runs part last), record failures, merge.
+//! Executing a plan: skip what finished, run the rest on `--jobs` threads (each run's
+//! virtual ranks on `--threads` more, by default the jobs' share of the cores), write each
+//! run's part files (runs part last), record failures, merge.
 //! A run simulates its scene, or replays it on a trace (`RunKind::Replay`): both write the
 //! same runs and lb_events parts, with `mode` saying which; a replay has no steps rows.
 //! With a [`Launch`] (`dembal run --transport mpi`) a simulated run is its own MPI job instead
@@ -30,6 +31,8 @@ use std::time::Instant;
 #[derive(Clone, Debug)]
 pub struct ExecOptions {
     pub jobs: usize,
+    /// Threads of each run's virtual ranks; `None`: `sim::default_threads(jobs)`.
+    pub threads: Option<usize>,
     pub fail_fast: bool,
     /// No progress output (failures are still printed).
     pub quiet: bool,
@@ -161,6 +164,9 @@ pub fn execute_with(
     // so a wide run is not overtaken forever by narrow ones.
     let gate = Mutex::new(());
     let jobs = opts.jobs.max(1).min(todo.len().max(1));
+    let threads = opts
+        .threads
+        .unwrap_or_else(|| sim::default_threads(opts.jobs));
     std::thread::scope(|s| {
         for _ in 0..jobs {
             s.spawn(|| loop {
@@ -188,7 +194,15 @@ pub fn execute_with(
                 let t = Instant::now();
                 let result = match (&launched, &spec.kind) {
                     (Some(l), RunKind::Sim) => l.run(exp, spec, &prov, opts.jobs),
-                    _ => run_one(exp, plan, spec, &prov, opts.jobs, None::<InProcess>),
+                    _ => run_one(
+                        exp,
+                        plan,
+                        spec,
+                        &prov,
+                        opts.jobs,
+                        threads,
+                        None::<InProcess>,
+                    ),
                 };
                 slots.release(need);
                 let secs = t.elapsed().as_secs_f64();
@@ -279,9 +293,10 @@ pub fn run_planned_on<T: Transport>(
     prepared?;
     if root {
         let prov = Provenance::gather();
-        run_one(exp, plan, spec, &prov, jobs, transport)?;
+        let threads = sim::default_threads(1);
+        run_one(exp, plan, spec, &prov, jobs, threads, transport)?;
     } else {
-        simulate(spec, transport)?;
+        simulate(spec, sim::default_threads(1), transport)?;
     }
     Ok(SingleOutcome::Passed)
 }
@@ -323,10 +338,15 @@ fn lock(dir: &Path) -> anyhow::Result<std::fs::File> {
 
 /// Simulates (or replays) one spec: on `transport` when given, else on virtual ranks in this
 /// process. A panic becomes an error (under MPI the session's hook aborts the job first).
-fn simulate<T: Transport>(spec: &RunSpec, transport: Option<T>) -> anyhow::Result<Output> {
+fn simulate<T: Transport>(
+    spec: &RunSpec,
+    threads: usize,
+    transport: Option<T>,
+) -> anyhow::Result<Output> {
     let opts = SimOptions {
         quiet: true,
         vtu: Some(false),
+        threads: Some(threads),
         ..Default::default()
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -371,13 +391,14 @@ fn run_one<T: Transport>(
     spec: &RunSpec,
     prov: &Provenance,
     jobs: usize,
+    threads: usize,
     transport: Option<T>,
 ) -> anyhow::Result<()> {
     let dir = exp.output.as_path();
     let started = utc_now();
     let t = Instant::now();
     let failed_marker = dir.join("failed").join(format!("{}.json", spec.id));
-    match simulate(spec, transport) {
+    match simulate(spec, threads, transport) {
         Ok(out) => {
             write_run(
                 exp,
@@ -385,6 +406,7 @@ fn run_one<T: Transport>(
                 spec,
                 prov,
                 jobs,
+                threads,
                 &started,
                 t.elapsed().as_secs_f64(),
                 &out,
@@ -447,6 +469,7 @@ fn write_run(
     spec: &RunSpec,
     prov: &Provenance,
     jobs: usize,
+    threads: usize,
     started: &str,
     run_wall_s: f64,
     out: &Output,
@@ -471,6 +494,7 @@ fn write_run(
     run.str("scene_file", spec.scene_file.display().to_string());
     run.str("sim_command", spec.sim_command());
     run.push("jobs", Cell::Int(jobs as i64));
+    run.push("threads", Cell::Int(threads as i64));
     run.push_json(&out.summary()?);
     run.push("run_wall_s", Cell::Float(run_wall_s));
     provenance_cells(&mut run, &prov, started);
