@@ -45,6 +45,10 @@ enum Cmd {
         /// Write VTU frames (overrides output.vtu).
         #[arg(long)]
         vtu: bool,
+        /// With the VTU frames, the background grid's .vti frames on one rank too
+        /// (overrides output.grid; more than one rank always writes them).
+        #[arg(long)]
+        grid: bool,
         /// Draw the particles coloured by owning rank at this simulated time (s), as
         /// `<output.dir>/<scene>_ranks_<t>s.png`; repeatable.
         #[arg(long = "picture-at", value_name = "SECONDS")]
@@ -351,6 +355,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
             quiet,
             vtu,
+            grid,
             picture_at,
             transport,
             trace,
@@ -361,6 +366,7 @@ fn run(cli: Cli) -> Result<()> {
             let opts = dembal::sim::SimOptions {
                 quiet,
                 vtu: vtu.then_some(true),
+                grid: grid.then_some(true),
                 rank_pictures: picture_at,
                 trace: trace.clone(),
                 trace_every,

@@ -184,8 +184,9 @@ mod with_mpi {
                         .filter(|p| p.extension().is_some_and(|x| x == "vtu"))
                         .collect();
                     frames.sort();
-                    let last =
-                        std::fs::read_to_string(frames.last().expect("a VTU frame")).expect("VTU");
+                    // A binary frame: its XML header is text.
+                    let last = std::fs::read(frames.last().expect("a VTU frame")).expect("VTU");
+                    let last = String::from_utf8_lossy(&last);
                     assert!(
                         last.contains("NumberOfPoints=\"700\""),
                         "every rank's particles"

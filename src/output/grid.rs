@@ -1,8 +1,10 @@
 //! The background grid of the decomposition as VTK ImageData (`.vti`) frames: per cell the
 //! owning rank, the balancer's weight and the particle count, for ParaView's pictures of the
-//! subdomains, with the series' `.pvd`.
+//! subdomains, with the series' `.pvd`. A frame covers only the bounding box of the occupied
+//! cells (a settled bed fills a corner of its box, and an empty 1 m box of fine cells is
+//! millions of cells), in the binary encoding of `vtk`.
 
-use super::vtk::Pvd;
+use super::vtk::{vtk_file_open, Appended, Pvd};
 use crate::dem::neighbour::CellGrid;
 use crate::util::atomic_write;
 use std::fmt::Write as _;
@@ -15,6 +17,22 @@ pub struct GridSeries {
     pvd: Pvd,
 }
 
+/// The cells `lo[k]..hi[k]` on each axis that hold every cell with a particle; `None` when
+/// no cell has one.
+pub fn occupied_box(grid: &CellGrid, counts: &[u32]) -> Option<([usize; 3], [usize; 3])> {
+    let [nx, ny, _] = grid.dims;
+    let mut lo = [usize::MAX; 3];
+    let mut hi = [0usize; 3];
+    for (c, _) in counts.iter().enumerate().filter(|(_, &n)| n > 0) {
+        let xyz = [c % nx, (c / nx) % ny, c / (nx * ny)];
+        for k in 0..3 {
+            lo[k] = lo[k].min(xyz[k]);
+            hi[k] = hi[k].max(xyz[k] + 1);
+        }
+    }
+    (lo[0] != usize::MAX).then_some((lo, hi))
+}
+
 impl GridSeries {
     pub fn new(dir: &Path, stem: &str) -> Self {
         GridSeries {
@@ -24,6 +42,8 @@ impl GridSeries {
         }
     }
 
+    /// Writes the frame at `time` over the occupied cells' bounding box; a grid with no
+    /// particle has no box, and writes nothing.
     pub fn write(
         &mut self,
         time: f64,
@@ -32,34 +52,40 @@ impl GridSeries {
         weights: &[f64],
         counts: &[u32],
     ) -> std::io::Result<()> {
+        let Some((lo, hi)) = occupied_box(grid, counts) else {
+            return Ok(());
+        };
         let name = format!("{}_grid_{:05}.vti", self.stem, self.pvd.len());
-        let [nx, ny, nz] = grid.dims;
         let (o, h) = (grid.origin, grid.size);
-        let mut s = String::with_capacity(owner.len() * 24 + 1024);
+        // VTK orders cells x fastest, then y, then z: the CellGrid index order.
+        let cells = || {
+            (lo[2]..hi[2]).flat_map(move |z| {
+                (lo[1]..hi[1]).flat_map(move |y| (lo[0]..hi[0]).map(move |x| grid.index([x, y, z])))
+            })
+        };
+        // Extents count points, so a box of cells lo..hi spans points lo..hi; the origin
+        // stays the grid's, so frames of different boxes line up.
+        let extent = format!(
+            "{} {} {} {} {} {}",
+            lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+        );
+        let mut a = Appended::default();
+        let mut s = vtk_file_open("ImageData");
         let _ = write!(
             s,
-            "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\" byte_order=\"LittleEndian\">\n  \
-             <ImageData WholeExtent=\"0 {nx} 0 {ny} 0 {nz}\" Origin=\"{:e} {:e} {:e}\" Spacing=\"{h:e} {h:e} {h:e}\">\n    \
-             <Piece Extent=\"0 {nx} 0 {ny} 0 {nz}\">\n      <CellData Scalars=\"rank\">\n        \
-             <DataArray type=\"Int32\" Name=\"rank\" format=\"ascii\">\n",
+            "  <ImageData WholeExtent=\"{extent}\" Origin=\"{:e} {:e} {:e}\" Spacing=\"{h:e} {h:e} {h:e}\">\n    \
+             <Piece Extent=\"{extent}\">\n      <CellData Scalars=\"rank\">\n",
             o.x, o.y, o.z
         );
-        // VTK orders cells x fastest, then y, then z: the CellGrid index order.
-        for r in owner {
-            let _ = writeln!(s, "{r}");
+        for e in [
+            a.array(Some("rank"), 1, cells().map(|c| owner[c] as i32)),
+            a.array(Some("weight"), 1, cells().map(|c| weights[c])),
+            a.array(Some("particles"), 1, cells().map(|c| counts[c] as i32)),
+        ] {
+            let _ = writeln!(s, "        {e}");
         }
-        s.push_str("        </DataArray>\n        <DataArray type=\"Float64\" Name=\"weight\" format=\"ascii\">\n");
-        for w in weights {
-            let _ = writeln!(s, "{w:e}");
-        }
-        s.push_str("        </DataArray>\n        <DataArray type=\"Int32\" Name=\"particles\" format=\"ascii\">\n");
-        for c in counts {
-            let _ = writeln!(s, "{c}");
-        }
-        s.push_str(
-            "        </DataArray>\n      </CellData>\n    </Piece>\n  </ImageData>\n</VTKFile>\n",
-        );
-        atomic_write(&self.dir.join(&name), s.as_bytes())?;
+        s.push_str("      </CellData>\n    </Piece>\n  </ImageData>\n");
+        atomic_write(&self.dir.join(&name), &a.finish(&s))?;
         self.pvd.push(time, name)
     }
 }

@@ -55,8 +55,11 @@ pub fn run_with<T: Transport>(
     } else {
         None
     };
+    // The per-cell grid shows the decomposition: on one rank only when asked for.
+    let grid_on = opts.grid.unwrap_or(scene.output.grid) || scene.balance.ranks > 1;
     let mut grid_series = vtu
         .as_ref()
+        .filter(|_| grid_on)
         .map(|_| GridSeries::new(Path::new(&scene.output.dir), &scene.name));
     let mut progress = Steps::new(&scene.name, total, opts.quiet || !root);
     let mut records = Vec::new();

@@ -28,8 +28,10 @@ impl<T: Transport> Simulation<'_, T> {
         rank_picture(path, &title, self.scene.phys.bounds, &per_rank)
     }
 
-    /// Writes a VTU frame of the particles and a .vti frame of the background grid of the
-    /// current decomposition (CellData "rank", "weight" and "particles").
+    /// Writes a VTU frame of the particles and, when `grid` is given, a .vti frame of the
+    /// background grid of the current decomposition (CellData "rank", "weight" and
+    /// "particles"). The cell counts are gathered either way: collective under MPI, where
+    /// only rank 0 holds the series.
     pub(super) fn write_frame(
         &mut self,
         vtu: Option<&mut VtuSeries>,

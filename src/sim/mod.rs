@@ -45,6 +45,8 @@ pub struct SimOptions {
     pub quiet: bool,
     /// Overrides the scene's `output.vtu`.
     pub vtu: Option<bool>,
+    /// Overrides the scene's `output.grid`.
+    pub grid: Option<bool>,
     /// Simulated times at which to draw the particles coloured by owning rank (PNG in
     /// `output.dir`, `<scene>_ranks_<time>s.png`), like the paper's figures 7, 9 and 11.
     pub rank_pictures: Vec<f64>,

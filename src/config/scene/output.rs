@@ -12,6 +12,9 @@ pub struct Output {
     pub vtu: bool,
     /// Simulated seconds between VTU frames.
     pub vtu_every: f64,
+    /// Whether the background grid's frames go with the VTU frames on one rank too (with
+    /// more than one rank they always do).
+    pub grid: bool,
     pub dir: String,
 }
 
@@ -33,6 +36,7 @@ pub(super) fn resolve(
         every,
         vtu: raw.vtu,
         vtu_every,
+        grid: raw.grid,
         dir: raw.dir.clone().unwrap_or_else(|| format!("out/{name}")),
     })
 }

@@ -201,6 +201,9 @@ pub struct RawOutput {
     pub vtu: bool,
     /// Simulated seconds between VTU frames (default: `every`).
     pub vtu_every: Option<f64>,
+    /// With the VTU frames, write the background grid's frames (.vti) even on one rank.
+    #[serde(default)]
+    pub grid: bool,
     pub dir: Option<String>,
 }
 
