@@ -137,8 +137,15 @@ enum Cmd {
         #[arg(long)]
         index: usize,
     },
-    /// Merge the part files of a results folder into runs/steps/lb_events.parquet.
-    Collect { dir: PathBuf },
+    /// Merge the part files of a results folder into runs/steps/lb_events.parquet (a damaged
+    /// or empty part is skipped with a warning naming it).
+    Collect {
+        dir: PathBuf,
+        /// Merge nothing: list the damaged, empty and unfinished parts and whether the merged
+        /// tables are stale; exits with 1 when something is.
+        #[arg(long)]
+        check: bool,
+    },
     /// Evaluate a balancing configuration on a trace (`dembal sim --trace`) without
     /// simulating: the real balancer and partitioner on the recorded cell counts, each
     /// rank's cost from the cost model.
@@ -553,7 +560,45 @@ fn run(cli: Cli) -> Result<()> {
                 ))),
             }
         }
-        Cmd::Collect { dir } => {
+        Cmd::Collect { dir, check: true } => {
+            let c = dembal::results::tables::check_parts(&dir);
+            for (p, why) in &c.broken {
+                println!("damaged part: {} ({why})", p.display());
+            }
+            for id in &c.unfinished {
+                println!(
+                    "unfinished part: {} (no runs part: running, or killed)",
+                    dembal::results::tables::part_dir(&dir, id).display()
+                );
+            }
+            let merged = match c.merged_from {
+                Some(n) => format!("the merged tables came from {n} part(s)"),
+                None => "no merged tables with a part count".to_string(),
+            };
+            println!(
+                "{}: {} finished part(s), {} damaged file(s), {} unfinished; {merged}{}",
+                dir.display(),
+                c.finished,
+                c.broken.len(),
+                c.unfinished.len(),
+                if c.newer.is_empty() {
+                    String::new()
+                } else {
+                    format!("; {} part(s) newer than them", c.newer.len())
+                }
+            );
+            if c.stale() {
+                println!(
+                    "the merged tables are stale: run `dembal collect {}`",
+                    dir.display()
+                );
+            }
+            if c.stale() || !c.broken.is_empty() {
+                std::process::exit(1);
+            }
+            Ok(())
+        }
+        Cmd::Collect { dir, check: false } => {
             let m = dembal::results::tables::merge(&dir)
                 .with_context(|| format!("merging the tables of {}", dir.display()))?;
             let failed = std::fs::read_dir(dir.join("failed"))

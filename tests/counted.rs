@@ -60,7 +60,11 @@ fn counted_time_is_the_same_bit_for_bit_on_every_run() {
         b.counted_parallel_s.to_bits()
     );
     assert_eq!(a.counted_lb_s.to_bits(), b.counted_lb_s.to_bits());
-    assert_eq!(a.state_digest, b.state_digest);
+    crate::scenes::assert_same_state(
+        &crate::scenes::digests_of(&a),
+        &crate::scenes::digests_of(&b),
+        "the same run twice",
+    );
     // The measured time is another matter: it is the machine's (not asserted equal).
     assert!(a.modelled_parallel_s > 0.0 && b.modelled_parallel_s > 0.0);
 }

@@ -532,11 +532,11 @@ fn particles_on_subdomain_boundaries_give_r1_digests_on_2_to_4_ranks() {
             &text,
             &[format!("balance.ranks={r}"), "end_time=2e-3".into()],
         );
-        sim::run(&sc, &opts).unwrap().summary.state_digest
+        crate::scenes::digests_of(&sim::run(&sc, &opts).unwrap().summary)
     };
     let one = digest(1);
     for r in 2..=4 {
-        assert_eq!(digest(r), one, "R = {r} differs from R = 1");
+        crate::scenes::assert_same_state(&digest(r), &one, &format!("R = {r} vs R = 1"));
     }
 }
 

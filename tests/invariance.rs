@@ -10,7 +10,8 @@ use dembal::dem::neighbour::CellGrid;
 use dembal::domain::{Decomposition, Domain, InProcess};
 use dembal::sim::Simulation;
 
-use crate::scenes::{balance_sets, insertion, Material, SceneToml};
+use crate::scenes::{assert_same_state, balance_sets, insertion, Material, SceneToml};
+use dembal::sim::Digests;
 
 /// A bed in the making, the contact-rich scene both the invariance and the MPI tests run: two
 /// streams of particles thrown at each other and at the floor of a small box, with rolling
@@ -46,8 +47,8 @@ pub(crate) fn bed() -> SceneToml {
 
 const STEPS: u64 = 2000;
 
-/// The digest after every step (plus the balancing steps and migrations seen).
-fn digests(sets: &[String]) -> (Vec<String>, usize, u64) {
+/// Both digests after every step (plus the balancing steps and migrations seen).
+fn digests(sets: &[String]) -> (Vec<Digests>, usize, u64) {
     let sc = parse_scene("<bed>", &bed().toml(), sets).unwrap_or_else(|e| panic!("{e}"));
     let mut sim = Simulation::with_threads(&sc, 1).expect("simulation");
     let mut out = Vec::with_capacity(STEPS as usize);
@@ -55,26 +56,22 @@ fn digests(sets: &[String]) -> (Vec<String>, usize, u64) {
     for _ in 0..STEPS {
         let o = sim.step().unwrap_or_else(|e| panic!("{sets:?}: {e}"));
         migrated += o.migrated;
-        out.push(sim.digest());
+        out.push(sim.digests());
     }
     (out, sim.lb_events.len(), migrated)
 }
 
-fn reference() -> &'static Vec<String> {
-    static REF: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+fn reference() -> &'static Vec<Digests> {
+    static REF: std::sync::OnceLock<Vec<Digests>> = std::sync::OnceLock::new();
     REF.get_or_init(|| digests(&[]).0)
 }
 
 fn assert_same(sets: &[String]) -> (usize, u64) {
     let r = reference();
     let (d, events, migrated) = digests(sets);
+    assert_eq!(d.len(), r.len());
     for (k, (a, b)) in r.iter().zip(&d).enumerate() {
-        assert_eq!(
-            a,
-            b,
-            "{sets:?}: state differs from one rank at step {}",
-            k + 1
-        );
+        assert_same_state(a, b, &format!("{sets:?}: vs one rank at step {}", k + 1));
     }
     (events, migrated)
 }
@@ -141,7 +138,10 @@ fn any_decomposition_gives_the_one_rank_states() {
 /// lists are rebuilt, never the forces).
 #[test]
 fn one_rank_with_frequent_balancing_matches() {
-    assert_same(&sets(1, "sfc-hilbert", "linear", "frequent"));
+    let (events, migrated) = assert_same(&sets(1, "sfc-hilbert", "linear", "frequent"));
+    // The balancing happened (every 25 steps), and on one rank nothing can migrate.
+    assert_eq!(events, (STEPS / 25) as usize);
+    assert_eq!(migrated, 0);
 }
 
 /// Two particles in sliding contact across a cell boundary; mid-contact, a hand-made

@@ -21,7 +21,7 @@ fn mpi_transport_skipped_without_the_feature() {
 
 #[cfg(feature = "mpi")]
 mod with_mpi {
-    use crate::scenes::Table;
+    use crate::scenes::{assert_same_state, json_digests, Table};
     use dembal::config::scene::parse_scene;
     use std::path::Path;
     use std::process::{Command, Output, Stdio};
@@ -54,8 +54,11 @@ mod with_mpi {
         "metis-recursive",
     ];
 
-    /// A job that has not ended by then is hung (each run here takes seconds).
-    const TIMEOUT: Duration = Duration::from_secs(180);
+    /// A job that has not ended by then is hung. Each run here takes seconds on a quiet
+    /// machine, but oversubscribed ranks on a loaded one (two cores shared by several test
+    /// binaries and simulations) have been seen to take minutes: the limit only turns a real
+    /// hang into a failure before CI's own timeout, so it is generous, never a speed check.
+    const TIMEOUT: Duration = Duration::from_secs(1800);
 
     /// `mpirun -n N dembal ARGS`, waited for with a timeout (killed and failed if hung).
     fn mpirun(n: usize, args: &[String], env: &[(&str, &str)]) -> Output {
@@ -125,7 +128,7 @@ mod with_mpi {
         let scene = dir.path().join("bed.toml");
         std::fs::write(&scene, &text).expect("scene");
         let one = in_process(&text, &sets("rcb"));
-        let one_digest = one["state_digest"].as_str().expect("digest").to_string();
+        let one_digests = json_digests(&one, "one rank");
         for n in [2usize, 4] {
             for (k, p) in PARTITIONERS.iter().enumerate() {
                 let s = sets(p);
@@ -148,14 +151,16 @@ mod with_mpi {
                 let what = format!("R={n} {p}");
                 assert_eq!(mpi["transport"], "mpi", "{what}");
                 assert_eq!(mpi["ranks"], n, "{what}");
-                assert_eq!(
-                    mpi["state_digest"], inp["state_digest"],
-                    "{what}: MPI vs in-process"
+                let mpi_digests = json_digests(&mpi, &what);
+                assert_same_state(
+                    &mpi_digests,
+                    &json_digests(&inp, &what),
+                    &format!("{what}: MPI vs in-process"),
                 );
-                assert_eq!(
-                    mpi["state_digest"],
-                    one_digest.as_str(),
-                    "{what}: MPI vs one rank"
+                assert_same_state(
+                    &mpi_digests,
+                    &one_digests,
+                    &format!("{what}: MPI vs one rank"),
                 );
                 for key in [
                     "particles",
@@ -240,13 +245,16 @@ mod with_mpi {
                     .unwrap_or_else(|e| panic!("drum mpirun -n {n} {p}: ({e}): {stderr}"));
                 let inp = in_process(&text, &s);
                 let what = format!("drum R={n} {p}");
-                assert_eq!(
-                    mpi["state_digest"], inp["state_digest"],
-                    "{what}: MPI vs in-process"
+                let mpi_digests = json_digests(&mpi, &what);
+                assert_same_state(
+                    &mpi_digests,
+                    &json_digests(&inp, &what),
+                    &format!("{what}: MPI vs in-process"),
                 );
-                assert_eq!(
-                    mpi["state_digest"], one["state_digest"],
-                    "{what}: MPI vs one rank"
+                assert_same_state(
+                    &mpi_digests,
+                    &json_digests(&one, "one rank"),
+                    &format!("{what}: MPI vs one rank"),
                 );
                 assert!(mpi["lb_count"].as_u64() > Some(10), "{what}: rebalanced");
             }
@@ -258,7 +266,8 @@ mod with_mpi {
         let dir = tempfile::tempdir().expect("tempdir");
         let scene = dir.path().join("bed.toml");
         std::fs::write(&scene, bed(&dir.path().join("out"))).expect("scene");
-        let t0 = Instant::now();
+        // A hang would fail in `mpirun` at its timeout; the abort is checked by its message
+        // (the session's panic hook), not by a wall-clock limit a loaded machine can pass.
         let out = mpirun(
             2,
             &sim_args(&scene, &sets("rcb"), &[]),
@@ -268,9 +277,90 @@ mod with_mpi {
         assert!(!out.status.success(), "the job must fail: {stderr}");
         assert!(stderr.contains("test panic"), "{stderr}");
         assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "aborted, not timed out"
+            stderr.contains("rank 1 of 2 panicked: aborting the MPI job"),
+            "the panic hook aborted the job: {stderr}"
         );
+    }
+
+    /// A rank failing mid-run, after hundreds of steps of collectives: one particle on one
+    /// side falls freely until its speed passes `safety.max_speed`, the other rests on the
+    /// floor across the subdomain boundary. The job ends with the in-process run's error
+    /// (same step, same check), it does not hang.
+    #[test]
+    fn mpi_rank_failing_mid_run_ends_the_job_with_the_error() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let text = crate::scenes::SceneToml::new("fall", 1e-5, 0.02)
+            .key("gravity", [0.0, 0.0, -100.0])
+            .domain([0.0; 3], [0.02, 0.02, 0.03])
+            .material("m", crate::scenes::Material::new(1000.0, 1.0e6, 0.2, 0.4))
+            .box_walls("m")
+            .particle([0.004, 0.01, 0.025], [0.0; 3], 0.001, "m")
+            .particle([0.016, 0.01, 0.001], [0.0; 3], 0.001, "m")
+            .table(Table::new("[safety]").key("max_speed", 0.9955))
+            .table(Table::new("[output]").key("dir", dir.path().join("out").display().to_string()))
+            .toml();
+        let scene = dir.path().join("fall.toml");
+        std::fs::write(&scene, &text).expect("scene");
+        let sets = vec!["balance.partitioner=\"rcb\"".to_string()];
+        let mut s_in = sets.clone();
+        s_in.push("balance.ranks=2".into());
+        let sc = parse_scene("<fall>", &text, &s_in).expect("scene");
+        let err = dembal::sim::run(
+            &sc,
+            &dembal::sim::SimOptions {
+                quiet: true,
+                ..Default::default()
+            },
+        )
+        .err()
+        .expect("the fall passes max_speed")
+        .to_string();
+        let step = err
+            .split("at step ")
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.parse::<u64>().ok())
+            .unwrap_or_else(|| panic!("no step in {err}"));
+        // v = g t passes 0.9955 m/s at t = 9.955 ms: mid-run, long after the first collective.
+        assert!((990..=1000).contains(&step), "{err}");
+        assert!(err.contains("runaway speed"), "{err}");
+        let out = mpirun(2, &sim_args(&scene, &sets, &[]), &[]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "the job must fail: {stderr}");
+        assert!(
+            stderr.contains(&format!("at step {step} ")) && stderr.contains("runaway speed"),
+            "MPI names the in-process run's error: {stderr}"
+        );
+    }
+
+    /// Messages split into pieces (`DEMBAL_MPI_MAX_MESSAGE`, here 1000 bytes, so ghosts,
+    /// migrations and the state gathers all go in many pieces and the allgathers in many
+    /// rounds) give the same states as whole messages and as one rank.
+    #[test]
+    fn mpi_messages_split_into_small_pieces_give_the_same_states() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let text = bed(&dir.path().join("out"));
+        let scene = dir.path().join("bed.toml");
+        std::fs::write(&scene, &text).expect("scene");
+        let one = json_digests(&in_process(&text, &sets("rcb")), "one rank");
+        for n in [2usize, 3] {
+            let out = mpirun(
+                n,
+                &sim_args(&scene, &sets("rcb"), &[]),
+                &[("DEMBAL_MPI_MAX_MESSAGE", "1000")],
+            );
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "mpirun -n {n}: {stderr}");
+            let mpi: serde_json::Value = serde_json::from_slice(&out.stdout)
+                .unwrap_or_else(|e| panic!("mpirun -n {n}: one JSON summary ({e}): {stderr}"));
+            // The final state gather alone is 700 particles of about 100 bytes each: split
+            // 70-fold; migrations and ghost layers of a few dozen particles are split too.
+            assert_same_state(
+                &json_digests(&mpi, "split"),
+                &one,
+                &format!("R={n}, 1000-byte pieces vs one rank"),
+            );
+        }
     }
 
     #[test]

@@ -62,7 +62,11 @@ fn insertion_batches_fire_at_their_times() {
     }
     // The same seed places the same particles; another seed does not.
     let again = run_quiet(&sc).unwrap();
-    assert_eq!(again.summary.state_digest, out.summary.state_digest);
+    crate::scenes::assert_same_state(
+        &crate::scenes::digests_of(&again.summary),
+        &crate::scenes::digests_of(&out.summary),
+        "the same seed",
+    );
     let other = scene(dir.path().to_str().unwrap(), &["seed=2".to_string()]);
     let other = run_quiet(&other).unwrap();
     assert_ne!(other.summary.state_digest, out.summary.state_digest);
@@ -362,8 +366,7 @@ fn grid_frames_cover_the_occupied_cells_only() {
     let pvd = std::fs::read_to_string(dir.path().join("batches_grid.pvd")).expect("grid pvd");
     let last = pvd
         .lines()
-        .filter(|l| l.contains("<DataSet"))
-        .last()
+        .rfind(|l| l.contains("<DataSet"))
         .and_then(|l| l.split("file=\"").nth(1))
         .and_then(|l| l.split('"').next())
         .expect("a grid frame")

@@ -489,3 +489,144 @@ fn speed_against_error_finds_the_known_front_and_recommendation() {
         assert!(md.contains(&format!("](figures/{f})")), "{f}");
     }
 }
+
+/// Decodes a PNG into (width, height, RGB pixels row by row).
+fn png_rgb(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let ch = info.color_type.samples();
+    assert!(ch >= 3, "an RGB picture");
+    let px = buf[..info.buffer_size()]
+        .chunks(ch)
+        .map(|p| [p[0], p[1], p[2]])
+        .collect();
+    (info.width, info.height, px)
+}
+
+/// The pixel coordinates (column, row) of every pixel of exactly colour `c`.
+fn pixels_of(path: &Path, c: plotters::style::RGBColor) -> Vec<(f64, f64)> {
+    let (w, _, px) = png_rgb(path);
+    px.iter()
+        .enumerate()
+        .filter(|(_, p)| **p == [c.0, c.1, c.2])
+        .map(|(k, _)| ((k % w as usize) as f64, (k / w as usize) as f64))
+        .collect()
+}
+
+/// Pearson correlation of the columns and the heights (rows counted upwards) of pixels.
+fn slope_sign(pts: &[(f64, f64)]) -> f64 {
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| -p.1).sum::<f64>() / n,
+    );
+    let cov: f64 = pts.iter().map(|p| (p.0 - mx) * (-p.1 - my)).sum();
+    let vx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let vy: f64 = pts.iter().map(|p| (-p.1 - my).powi(2)).sum();
+    cov / (vx * vy).sqrt()
+}
+
+/// What a line chart shows is its data: a rising series is drawn as pixels of its colour
+/// that rise from left to right, a falling one as pixels that fall, each across most of the
+/// plot's width; a series of another colour that is not plotted leaves no pixel.
+#[test]
+fn a_line_chart_draws_its_series_where_the_values_are() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("lines.png");
+    let x: Vec<f64> = (0..=20).map(|k| k as f64 / 20.0).collect();
+    let up: Vec<f64> = x.iter().map(|v| 2.0 * v).collect();
+    let down: Vec<f64> = x.iter().map(|v| 2.0 - 2.0 * v).collect();
+    plots::line_chart(
+        &path,
+        &plots::Labels::new("two lines", "x", "y"),
+        &[
+            plots::Series::new("up", x.clone(), up),
+            plots::Series::new("down", x, down),
+        ],
+        plots::LineOptions::default(),
+    )
+    .unwrap();
+    let (rise, fall) = (
+        pixels_of(&path, plots::color(0)),
+        pixels_of(&path, plots::color(1)),
+    );
+    assert!(
+        rise.len() > 300 && fall.len() > 300,
+        "{} {}",
+        rise.len(),
+        fall.len()
+    );
+    assert!(
+        slope_sign(&rise) > 0.9,
+        "series 0 rises: {}",
+        slope_sign(&rise)
+    );
+    assert!(
+        slope_sign(&fall) < -0.9,
+        "series 1 falls: {}",
+        slope_sign(&fall)
+    );
+    let span = |p: &[(f64, f64)]| {
+        p.iter().map(|q| q.0).fold(f64::MIN, f64::max)
+            - p.iter().map(|q| q.0).fold(f64::MAX, f64::min)
+    };
+    assert!(
+        span(&rise) > 0.6 * WIDTH as f64,
+        "across the plot: {}",
+        span(&rise)
+    );
+    assert!(
+        pixels_of(&path, plots::color(2)).is_empty(),
+        "no third series"
+    );
+}
+
+/// The rank picture shows where each rank's particles are: rank 0's particles (left half of
+/// the box) and rank 1's (right half) are drawn in their colours on the two sides of the
+/// plot, no pixel of one left of the other's.
+#[test]
+fn a_rank_picture_draws_each_rank_where_its_particles_are() {
+    use dembal::dem::{ParticleState, V3};
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ranks.png");
+    let st = |id: u64, x: f64, y: f64| ParticleState {
+        id,
+        pos: V3::new(x, y, 0.0),
+        vel: V3::zeros(),
+        omega: V3::zeros(),
+        radius: 0.01,
+        mass: 1.0,
+        material: 0,
+    };
+    let mut per_rank = vec![Vec::new(), Vec::new()];
+    for k in 0..200u64 {
+        let y = -0.9 + 1.8 * noise(k);
+        per_rank[0].push(st(k, -0.9 + 0.6 * noise(k + 1000), y));
+        per_rank[1].push(st(k + 200, 0.3 + 0.6 * noise(k + 2000), y));
+    }
+    dembal::output::pictures::rank_picture(
+        &path,
+        "two ranks",
+        (V3::new(-1.0, -1.0, -0.01), V3::new(1.0, 1.0, 0.01)),
+        &per_rank,
+    )
+    .unwrap();
+    // The rank list on the right repeats the colours: only the plot area counts.
+    let plot = |c| -> Vec<(f64, f64)> {
+        pixels_of(&path, c)
+            .into_iter()
+            .filter(|p| p.0 < (WIDTH - 130) as f64)
+            .collect()
+    };
+    let (a, b) = (plot(plots::color(0)), plot(plots::color(1)));
+    assert!(a.len() > 500 && b.len() > 500, "{} {}", a.len(), b.len());
+    let a_right = a.iter().map(|p| p.0).fold(f64::MIN, f64::max);
+    let b_left = b.iter().map(|p| p.0).fold(f64::MAX, f64::min);
+    assert!(
+        a_right < b_left,
+        "rank 0 up to column {a_right}, rank 1 from {b_left}"
+    );
+}

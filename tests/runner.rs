@@ -354,7 +354,20 @@ fn resume_after_kill_skips_finished_runs() {
         .spawn()
         .unwrap();
     let t0 = Instant::now();
+    let mut lock_tried = false;
     loop {
+        // The folder lock between two real processes: once the first has written its
+        // manifest (after taking the lock), a second `dembal run` on the folder is refused
+        // at once and leaves the first one's files alone.
+        if !lock_tried && out.join("manifest.json").is_file() {
+            let (ok, _, stderr) = run_bin(&[exp, "--output", out.to_str().unwrap()]);
+            assert!(!ok, "a second run on a locked folder must fail");
+            assert!(
+                stderr.contains("another `dembal run` is using") && stderr.contains(".lock"),
+                "{stderr}"
+            );
+            lock_tried = true;
+        }
         let finished = dembal::results::tables::finished_parts(&out);
         if !finished.is_empty() {
             break;
@@ -363,12 +376,16 @@ fn resume_after_kill_skips_finished_runs() {
             child.try_wait().unwrap().is_none(),
             "the run ended before it could be killed"
         );
+        // Bounded by the child's progress (it ends, or it finishes a run); the time limit
+        // only turns a hang into a failure, generous because a run of this scene that takes
+        // seconds on a quiet machine has taken minutes on a loaded two-core one.
         assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "no run finished in 120 s"
+            t0.elapsed() < Duration::from_secs(1800),
+            "no run finished in 30 minutes: hung?"
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    assert!(lock_tried, "the lock was tried while the first run held it");
     child.kill().unwrap();
     child.wait().unwrap();
     let finished = dembal::results::tables::finished_parts(&out);
@@ -621,4 +638,119 @@ small = "scenes/small.toml"
     let md = dembal::results::report::report(&exp.output).unwrap();
     assert!(md.contains("speedup") && md.contains("Rebalances"), "{md}");
     assert!(md.contains("modelled_parallel_s"), "{md}");
+}
+
+const DAMAGE: &str = r#"
+name = "damage"
+[scenes]
+small = "scenes/small.toml"
+[[matrix]]
+[matrix.axes]
+"neighbour.skin" = [0.0002, 0.0003, 0.0004]
+"#;
+
+/// A part damaged by hand (a truncated steps part, a runs part emptied to 0 bytes) blocks
+/// nothing: the merge skips those runs naming the files, the tables record the parts they
+/// came from, `dembal collect --check` lists the damage and exits 1, `dembal run` redoes the
+/// two runs; a part newer than the tables makes them stale, and a report whose merge fails
+/// says so.
+#[test]
+fn damaged_parts_are_skipped_listed_and_redone() {
+    use dembal::results::tables;
+    let (d, path) = setup(DAMAGE, 20, 0.01);
+    let mut exp = spec::load(&path, &[]).unwrap();
+    exp.output = d.path().join("res");
+    let dir = exp.output.clone();
+    let plan = exp.plan().unwrap();
+    let opts = ExecOptions {
+        jobs: 1,
+        fail_fast: false,
+        quiet: true,
+    };
+    let out = execute(&exp, &plan, &opts).unwrap();
+    assert_eq!((out.passed, out.merged.runs, out.merged.parts), (3, 3, 3));
+    assert_eq!(tables::merged_parts(&dir.join("runs.parquet")), Some(3));
+    assert_eq!(tables::merged_parts(&dir.join("steps.parquet")), Some(3));
+    let ids = tables::finished_parts(&dir);
+    let steps_a = tables::part_dir(&dir, &ids[0]).join("steps.parquet");
+    let runs_b = tables::part_dir(&dir, &ids[1]).join("runs.parquet");
+    let bytes = std::fs::read(&steps_a).unwrap();
+    std::fs::write(&steps_a, &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::write(&runs_b, b"").unwrap();
+    assert!(
+        !tables::part_finished(&dir, &ids[0]),
+        "a truncated steps part"
+    );
+    assert!(!tables::part_finished(&dir, &ids[1]), "an empty runs part");
+    assert!(tables::part_finished(&dir, &ids[2]));
+
+    let m = tables::merge(&dir).expect("a damaged part does not block the merge");
+    assert_eq!((m.runs, m.parts), (1, 1));
+    let skipped: Vec<&PathBuf> = m.skipped.iter().map(|(p, _)| p).collect();
+    assert_eq!(skipped, vec![&steps_a, &runs_b]);
+    assert_eq!(tables::merged_parts(&dir.join("runs.parquet")), Some(1));
+    let check = tables::check_parts(&dir);
+    assert_eq!(check.finished, 1);
+    assert_eq!(check.broken.len(), 2, "{:?}", check.broken);
+    assert!(!check.stale(), "merged just now: {check:?}");
+    assert!(check.broken[1].1.contains("empty"), "{:?}", check.broken);
+
+    // The binary: the merge's warning names the file; --check lists both and fails.
+    let collect = |check: bool| {
+        let mut c = bin();
+        c.arg("collect").arg(&dir);
+        if check {
+            c.arg("--check");
+        }
+        c.output().unwrap()
+    };
+    let o = collect(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("warning") && err.contains(&runs_b.display().to_string()),
+        "{err}"
+    );
+    let o = collect(true);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    for p in [&steps_a, &runs_b] {
+        assert!(text.contains(&p.display().to_string()), "{text}");
+    }
+
+    // A rerun redoes exactly the two damaged runs.
+    let again = execute(&exp, &plan, &opts).unwrap();
+    assert_eq!((again.skipped, again.passed), (1, 2));
+    assert_eq!((again.merged.runs, again.merged.parts), (3, 3));
+    assert!(again.merged.skipped.is_empty());
+    let o = collect(true);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+
+    // A part newer than the tables: stale, and a report whose merge fails says so.
+    std::thread::sleep(Duration::from_millis(20));
+    let runs_c = tables::part_dir(&dir, &ids[2]).join("runs.parquet");
+    let b = std::fs::read(&runs_c).unwrap();
+    std::fs::write(&runs_c, b).unwrap();
+    let check = tables::check_parts(&dir);
+    assert!(
+        check.stale() && check.newer == vec![ids[2].clone()],
+        "{check:?}"
+    );
+    let o = collect(true);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("stale"));
+    // The merge writes steps.parquet first: a folder in its place makes it fail.
+    std::fs::remove_file(dir.join("steps.parquet")).unwrap();
+    std::fs::create_dir(dir.join("steps.parquet")).unwrap();
+    let md = dembal::results::report::report(&dir).expect("a report from the last tables");
+    assert!(
+        md.contains("the tables are stale") && md.contains("1 newer"),
+        "{md}"
+    );
+    assert!(md.contains("merging the parts"), "{md}");
 }

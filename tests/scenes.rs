@@ -5,10 +5,12 @@
 //! Values are written with `{:?}`, which TOML reads back as the same number (a float's `Debug`
 //! text round-trips), so a scene built here is the same scene as the TOML it replaces.
 //!
-//! Also the quiet run most tests drive a parsed scene through.
+//! Also the quiet run most tests drive a parsed scene through, and the one comparison of two
+//! states every invariance (and restart) test makes: both digests, particle state and contact
+//! history.
 
 use dembal::config::Scene;
-use dembal::sim::{self, SimError, SimOptions, SimOutcome};
+use dembal::sim::{self, Digests, RunSummary, SimError, SimOptions, SimOutcome};
 use std::fmt::{self, Debug};
 
 /// One TOML table, or one entry of an array of tables, written key by key.
@@ -257,4 +259,34 @@ pub fn run_quiet(sc: &Scene) -> Result<SimOutcome, SimError> {
             ..Default::default()
         },
     )
+}
+
+/// Both digests of a run's summary.
+pub fn digests_of(s: &RunSummary) -> Digests {
+    Digests {
+        state: s.state_digest.clone(),
+        history: s.history_digest.clone(),
+    }
+}
+
+/// Both digests of a summary that went through JSON (an `mpirun` child's output), or a
+/// failure naming `what` when a key is missing.
+#[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+pub fn json_digests(v: &serde_json::Value, what: &str) -> Digests {
+    let key = |k: &str| {
+        v[k].as_str()
+            .unwrap_or_else(|| panic!("{what}: no {k} in the summary"))
+            .to_string()
+    };
+    Digests {
+        state: key("state_digest"),
+        history: key("history_digest"),
+    }
+}
+
+/// Fails naming `what` when the two states differ, saying whether the particle state or the
+/// contact history does.
+pub fn assert_same_state(a: &Digests, b: &Digests, what: &str) {
+    assert_eq!(a.state, b.state, "{what}: particle state differs");
+    assert_eq!(a.history, b.history, "{what}: contact history differs");
 }

@@ -9,7 +9,7 @@ use dembal::config::scene::load_scene;
 use dembal::sim::Simulation;
 use std::path::PathBuf;
 
-use crate::scenes::balance_sets;
+use crate::scenes::{assert_same_state, balance_sets};
 
 const CHECK_EVERY: u64 = 250;
 
@@ -57,8 +57,9 @@ fn shrink(name: &str) -> Vec<String> {
 }
 
 struct Trace {
-    digests: Vec<String>,
+    digests: Vec<dembal::sim::Digests>,
     lb_events: usize,
+    events: Vec<dembal::sim::LbEvent>,
     migrated: u64,
     /// Moving-wall evidence: the fastest particle at the end (m/s).
     max_speed: f64,
@@ -78,7 +79,7 @@ fn trace(name: &str, extra: &[String]) -> Trace {
             .unwrap_or_else(|e| panic!("{name} {extra:?}: {e}"));
         migrated += o.migrated;
         if k % CHECK_EVERY == 0 || k == steps {
-            digests.push(sim.digest());
+            digests.push(sim.digests());
         }
     }
     let max_speed = sim
@@ -90,6 +91,7 @@ fn trace(name: &str, extra: &[String]) -> Trace {
     Trace {
         digests,
         lb_events: sim.lb_events.len(),
+        events: sim.lb_events.clone(),
         migrated,
         max_speed,
     }
@@ -107,13 +109,15 @@ fn check_preset(name: &str) {
     // Runs in which some particle changed rank: not every one must (a symmetric split of
     // the V-blender at R = 2 keeps both arms whole), but most must, or nothing was tested.
     let mut migrating = 0;
+    let mut dynamic_events = 0;
     for (p, s, r, w) in crate::invariance::decompositions(&[2, 3, 5, 8]) {
         // A rebalance (or a dynamic check) every 100 steps, `once` a third of the way in.
         let t = trace(name, &balance_sets(r, p, w, s, 100.0 * dt, end / 3.0, 0.2));
         for (k, (a, b)) in reference.digests.iter().zip(&t.digests).enumerate() {
-            assert_eq!(
-                a, b,
-                "{name} {p} {s} {w} R={r}: state differs from one rank at checkpoint {k}"
+            assert_same_state(
+                a,
+                b,
+                &format!("{name} {p} {s} {w} R={r}: vs one rank at checkpoint {k}"),
             );
         }
         assert_eq!(t.digests.len(), reference.digests.len());
@@ -121,10 +125,24 @@ fn check_preset(name: &str) {
             "none" => assert_eq!(t.lb_events, 0),
             "once" => assert_eq!(t.lb_events, 1, "{name} {p} {s}"),
             "frequent" => assert!(t.lb_events >= 5, "{name} {p} {s}: {}", t.lb_events),
-            _ => {}
+            _ => {
+                // Only at its checks (every 100 steps) and only when its criterion held:
+                // spread (L_max - L_min) / L_avg over the threshold 0.2.
+                for e in &t.events {
+                    assert_eq!(e.reason, "dynamic", "{name} {p} R={r}: {e:?}");
+                    assert!(e.step.is_multiple_of(100), "{name} {p} R={r}: {e:?}");
+                    assert!(e.spread_before > 0.2, "{name} {p} R={r}: {e:?}");
+                }
+                dynamic_events += t.lb_events;
+            }
         }
         migrating += (t.migrated > 0) as usize;
     }
+    // Falling, then flowing beds change the loads enough for the check to fire somewhere.
+    assert!(
+        dynamic_events > 0,
+        "{name}: the dynamic scheme never rebalanced in 5 runs"
+    );
     assert!(
         migrating >= 12,
         "{name}: only {migrating} of 20 runs moved a particle between ranks"

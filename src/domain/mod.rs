@@ -28,6 +28,7 @@
 //! particles (`all_states`, `kinetic_energy`) is gathered through the transport when some
 //! ranks live in other processes (`distributed`).
 
+pub mod chunks;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub mod rank;

@@ -22,10 +22,15 @@
 //!   (rebuild, failure) and the kinetic-energy bound must not depend on the transport. At one
 //!   f64 per rank it costs the same as the allreduce.
 //! - `allgather`: an `MPI_Allgather` of the lengths, then `MPI_Allgatherv` of the bytes.
+//! - Messages over MPI's int counts (2 GiB) are split, not refused (`chunks`): point-to-point
+//!   messages go as pieces of at most `max_message` bytes (1 GiB; the environment variable
+//!   `DEMBAL_MPI_MAX_MESSAGE` sets it, for the tests that check the split with a few bytes),
+//!   an allgather in rounds of at most that many bytes in all.
 //! - Clocks: `wall_clocks()` is true, so the domain times each rank's stages on a wall clock;
 //!   `wait_s()` is the wall time spent inside this transport's calls (communication plus
 //!   waiting for slower ranks at the collectives).
 
+use super::chunks::{allgather_rounds, MAX_MESSAGE};
 use super::transport::{Envelope, Transport};
 use mpi::datatype::PartitionMut;
 use mpi::environment::Universe;
@@ -82,13 +87,21 @@ impl MpiSession {
         self.size
     }
 
-    /// The transport over MPI_COMM_WORLD (one rank per process).
+    /// The transport over MPI_COMM_WORLD (one rank per process), splitting messages at
+    /// `DEMBAL_MPI_MAX_MESSAGE` bytes when that is set to a positive number (a test hook:
+    /// every rank of a job must see the same value), else at `chunks::MAX_MESSAGE`.
     pub fn transport(&self) -> MpiTransport {
+        let max_message = std::env::var("DEMBAL_MPI_MAX_MESSAGE")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            .filter(|&n| n > 0)
+            .unwrap_or(MAX_MESSAGE);
         MpiTransport {
             rank: self.rank,
             size: self.size,
             bytes: 0,
             wait_s: 0.0,
+            max_message,
         }
     }
 
@@ -114,6 +127,8 @@ pub struct MpiTransport {
     size: usize,
     bytes: u64,
     wait_s: f64,
+    /// The most bytes one MPI call moves; larger messages are split.
+    max_message: usize,
 }
 
 impl MpiTransport {
@@ -131,11 +146,6 @@ impl MpiTransport {
         self.wait_s += t0.elapsed().as_secs_f64();
         all
     }
-}
-
-/// MPI counts and displacements are C ints.
-fn c_int(n: usize, what: &str) -> i32 {
-    i32::try_from(n).unwrap_or_else(|_| panic!("{what}: {n} bytes is over MPI's 2 GiB count"))
 }
 
 impl Transport for MpiTransport {
@@ -163,36 +173,25 @@ impl Transport for MpiTransport {
         let send_counts: Vec<u64> = send.iter().map(|b| b.len() as u64).collect();
         let mut recv_counts = vec![0u64; self.size];
         world.all_to_all_into(&send_counts[..], &mut recv_counts[..]);
-        let mut recv: Vec<Vec<u8>> = recv_counts
-            .iter()
-            .enumerate()
-            .map(|(p, &n)| {
-                c_int(n as usize, &format!("message from rank {p}"));
-                vec![0u8; n as usize]
-            })
-            .collect();
-        for (p, b) in send.iter().enumerate() {
-            c_int(b.len(), &format!("message to rank {p}"));
-        }
+        let mut recv: Vec<Vec<u8>> = recv_counts.iter().map(|&n| vec![0u8; n as usize]).collect();
+        let max = self.max_message;
         mpi::request::scope(|scope| {
             let mut reqs = Vec::new();
-            // Receives first, so a send can complete straight into a posted buffer.
+            // Receives first, so a send can complete straight into a posted buffer. A
+            // message over `max` goes as consecutive pieces on one tag: MPI matches them in
+            // the order they were sent (`chunks::pieces` is this split).
             for (p, buf) in recv.iter_mut().enumerate() {
-                if !buf.is_empty() {
+                for piece in buf.chunks_mut(max) {
                     reqs.push(
                         world
                             .process_at_rank(p as i32)
-                            .immediate_receive_into(scope, &mut buf[..]),
+                            .immediate_receive_into(scope, piece),
                     );
                 }
             }
             for (p, buf) in send.iter().enumerate() {
-                if !buf.is_empty() {
-                    reqs.push(
-                        world
-                            .process_at_rank(p as i32)
-                            .immediate_send(scope, &buf[..]),
-                    );
+                for piece in buf.chunks(max) {
+                    reqs.push(world.process_at_rank(p as i32).immediate_send(scope, piece));
                 }
             }
             for r in reqs {
@@ -235,26 +234,24 @@ impl Transport for MpiTransport {
         let t0 = Instant::now();
         let world = SimpleCommunicator::world();
         let mine = &local[0];
-        let n = c_int(mine.len(), "allgather buffer");
-        let mut counts = vec![0i32; self.size];
-        world.all_gather_into(&n, &mut counts[..]);
-        let mut displs = Vec::with_capacity(self.size);
-        let mut total = 0usize;
-        for &c in &counts {
-            displs.push(c_int(total, "allgather total"));
-            total += c as usize;
+        let n = mine.len() as u64;
+        let mut lens = vec![0u64; self.size];
+        world.all_gather_into(&n, &mut lens[..]);
+        let lens: Vec<usize> = lens.iter().map(|&n| n as usize).collect();
+        let mut out: Vec<Vec<u8>> = lens.iter().map(|&n| Vec::with_capacity(n)).collect();
+        // In rounds of at most `max_message` bytes in all (one round below the limit).
+        for round in allgather_rounds(&lens, self.max_message) {
+            let mut buf = vec![0u8; round.total];
+            {
+                let mut part =
+                    PartitionMut::new(&mut buf[..], &round.counts[..], &round.displs[..]);
+                world.all_gather_varcount_into(&mine[round.ranges[self.rank].clone()], &mut part);
+            }
+            for (r, o) in out.iter_mut().enumerate() {
+                let d = round.displs[r] as usize;
+                o.extend_from_slice(&buf[d..d + round.counts[r] as usize]);
+            }
         }
-        c_int(total, "allgather total");
-        let mut buf = vec![0u8; total];
-        {
-            let mut part = PartitionMut::new(&mut buf[..], &counts[..], &displs[..]);
-            world.all_gather_varcount_into(&mine[..], &mut part);
-        }
-        let out = counts
-            .iter()
-            .zip(&displs)
-            .map(|(&c, &d)| buf[d as usize..(d + c) as usize].to_vec())
-            .collect();
         self.wait_s += t0.elapsed().as_secs_f64();
         out
     }

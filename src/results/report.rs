@@ -27,10 +27,43 @@ use std::path::Path;
 const SCHEME: &str = c::BALANCE_SCHEME;
 
 /// Merges the parts (when the folder has any), runs the queries and returns the markdown;
-/// also writes it to `<dir>/report.md`.
+/// also writes it to `<dir>/report.md`. Parts the merge skipped, a merge that failed (the
+/// last merge's tables are then reported) and tables older than their parts are said at the
+/// top of the report and on stderr.
 pub fn report(dir: &Path) -> anyhow::Result<String> {
+    let mut notes = Vec::new();
     if dir.join("parts").is_dir() {
-        tables::merge(dir).with_context(|| format!("merging the parts of {}", dir.display()))?;
+        match tables::merge(dir) {
+            Ok(m) => {
+                for (p, why) in &m.skipped {
+                    notes.push(format!("part `{}` was skipped: {why}", p.display()));
+                }
+            }
+            Err(e) => {
+                let msg = format!(
+                    "merging the parts of {} failed ({e:#}): the tables below are the last \
+                     merge's",
+                    dir.display()
+                );
+                eprintln!("warning: {msg}");
+                notes.push(msg);
+            }
+        }
+        let check = tables::check_parts(dir);
+        if check.stale() {
+            let from = check
+                .merged_from
+                .map_or("an unknown number of".to_string(), |n| n.to_string());
+            let msg = format!(
+                "the tables are stale: merged from {from} part(s), {} finished now, {} newer \
+                 than the tables (run `dembal collect {}`)",
+                check.finished,
+                check.newer.len(),
+                dir.display()
+            );
+            eprintln!("warning: {msg}");
+            notes.push(msg);
+        }
     }
     let path = dir.join("runs.parquet");
     anyhow::ensure!(
@@ -39,7 +72,16 @@ pub fn report(dir: &Path) -> anyhow::Result<String> {
         path.display()
     );
     let runs = read_parquet(&path)?;
-    let md = render(dir, &runs)?;
+    let mut md = render(dir, &runs)?;
+    if !notes.is_empty() {
+        // After the title line, before everything the notes qualify.
+        let at = md.find("\n\n").map_or(0, |k| k + 2);
+        let text: String = notes
+            .iter()
+            .map(|n| format!("> **Warning**: {n}\n\n"))
+            .collect();
+        md.insert_str(at, &text);
+    }
     crate::util::atomic_write(&dir.join("report.md"), md.as_bytes())
         .context("writing report.md")?;
     Ok(md)

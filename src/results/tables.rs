@@ -7,9 +7,11 @@
 //! results/<experiment>/
 //!   parts/<run id>/steps.parquet      written first (simulated runs only)
 //!   parts/<run id>/lb_events.parquet
-//!   parts/<run id>/runs.parquet       written last: its presence marks the run finished
+//!   parts/<run id>/runs.parquet       written last: a readable one with rows marks the run finished
 //!   failed/<run id>.json              a run that failed (error, parameters); retried next time
-//!   runs.parquet steps.parquet lb_events.parquet   merged from every finished part
+//!   runs.parquet steps.parquet lb_events.parquet   merged from every finished part; each
+//!                                   carries the count of parts it came from (key-value
+//!                                   metadata `dembal.parts`), so a stale merge shows
 //!   manifest.json                     the planned runs of the last `dembal run`
 //!   report.md                         `dembal report`
 //! ```
@@ -19,6 +21,10 @@
 //! List(Float64), other arrays their JSON text; a nested object `x` becomes columns `x_<key>`,
 //! except `metrics`, whose entries become `metric_<name>`. Every file is written under a
 //! temporary name and renamed, so no reader ever sees half a file.
+//!
+//! A part damaged by hand or by a full disk (truncated, empty, not Parquet, no rows in its
+//! runs part) is not finished: `dembal run` removes and redoes it, the merge skips the run
+//! with a warning naming the file instead of failing on it, and [`check_parts`] lists it.
 
 use super::columns as c;
 use crate::util::atomic_write;
@@ -291,9 +297,55 @@ pub fn frame(rows: &[Row], fixed: &[(&str, DataType)]) -> PolarsResult<DataFrame
 /// Writes a frame as Parquet (zstd, polars' default) under a temporary name, then renames it
 /// into place.
 pub fn write_parquet(path: &Path, df: &mut DataFrame) -> anyhow::Result<()> {
+    write_merged(path, df, None)
+}
+
+/// The key-value metadata key of a merged table: how many parts it came from.
+pub const PARTS_KEY: &str = "dembal.parts";
+
+/// [`write_parquet`], with the count of parts a merged table came from as metadata.
+fn write_merged(path: &Path, df: &mut DataFrame, parts: Option<usize>) -> anyhow::Result<()> {
     let mut buf = Vec::new();
-    ParquetWriter::new(&mut buf).finish(df)?;
+    let kv = parts.map(|n| KeyValueMetadata::from_static(vec![(PARTS_KEY.into(), n.to_string())]));
+    ParquetWriter::new(&mut buf)
+        .with_key_value_metadata(kv)
+        .finish(df)?;
     atomic_write(path, &buf).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+}
+
+/// The count of parts a merged table came from (its `dembal.parts` metadata); `None` for a
+/// table without it (merged by an older dembal) or one that cannot be read.
+pub fn merged_parts(path: &Path) -> Option<usize> {
+    let f = std::fs::File::open(path).ok()?;
+    let mut r = ParquetReader::new(f);
+    let md = r.get_metadata().ok()?;
+    md.key_value_metadata()
+        .as_ref()?
+        .iter()
+        .find(|kv| kv.key == PARTS_KEY)?
+        .value
+        .as_ref()?
+        .parse()
+        .ok()
+}
+
+/// Why a part file is not a usable part: unreadable, not Parquet, or (`need_rows`) no rows.
+/// Reads only the footer, not the data.
+pub fn part_problem(path: &Path, need_rows: bool) -> Option<String> {
+    let f = match std::fs::File::open(path) {
+        Ok(f) => f,
+        Err(e) => return Some(format!("cannot open it: {e}")),
+    };
+    match f.metadata() {
+        Ok(m) if m.len() == 0 => return Some("empty file (0 bytes)".into()),
+        Err(e) => return Some(format!("cannot stat it: {e}")),
+        _ => {}
+    }
+    match ParquetReader::new(f).num_rows() {
+        Err(e) => Some(format!("not a readable Parquet file ({e})")),
+        Ok(0) if need_rows => Some("no rows".into()),
+        Ok(_) => None,
+    }
 }
 
 /// Writes a part file like [`write_parquet`], but uncompressed and on the calling thread: a
@@ -332,9 +384,12 @@ pub fn part_dir(dir: &Path, id: &str) -> PathBuf {
     dir.join("parts").join(id)
 }
 
-/// True when the run's parts are complete (its runs part, written last, exists).
+/// True when the run's parts are complete: its runs part, written last, exists, and every
+/// part file is readable Parquet, the runs part with at least one row (an empty or truncated
+/// one is a run to redo, or the merge would leave it out for good). Reads footers only.
 pub fn part_finished(dir: &Path, id: &str) -> bool {
-    part_dir(dir, id).join("runs.parquet").is_file()
+    let pd = part_dir(dir, id);
+    pd.join("runs.parquet").is_file() && id_problems(&pd).is_empty()
 }
 
 /// Writes one run's part files in [`TABLES`] order, the runs part last. A run without a
@@ -356,7 +411,8 @@ pub fn write_parts(
 }
 
 /// Removes what an interrupted run left behind: temporary files, and part folders without
-/// their runs part (an unfinished run; it is redone). Returns how many folders went.
+/// a finished runs part (an unfinished run, or one whose runs part is empty or damaged; it is
+/// redone). Returns how many folders went.
 pub fn clean_partial(dir: &Path) -> std::io::Result<usize> {
     let mut removed = 0;
     if let Ok(entries) = std::fs::read_dir(dir) {
@@ -370,7 +426,8 @@ pub fn clean_partial(dir: &Path) -> std::io::Result<usize> {
     if let Ok(entries) = std::fs::read_dir(&parts) {
         for e in entries.flatten() {
             let p = e.path();
-            if p.is_dir() && !p.join("runs.parquet").is_file() {
+            let id = e.file_name().to_string_lossy().to_string();
+            if p.is_dir() && !part_finished(dir, &id) {
                 std::fs::remove_dir_all(&p)?;
                 removed += 1;
             }
@@ -379,8 +436,9 @@ pub fn clean_partial(dir: &Path) -> std::io::Result<usize> {
     Ok(removed)
 }
 
-/// The ids of every finished part in an experiment folder, sorted.
-pub fn finished_parts(dir: &Path) -> Vec<String> {
+/// The ids of every part folder in an experiment folder whose runs part exists (finished or
+/// damaged: the merge and the check tell them apart), sorted.
+fn part_ids(dir: &Path) -> Vec<String> {
     let mut ids: Vec<String> = std::fs::read_dir(dir.join("parts"))
         .map(|rd| {
             rd.flatten()
@@ -391,6 +449,89 @@ pub fn finished_parts(dir: &Path) -> Vec<String> {
         .unwrap_or_default();
     ids.sort();
     ids
+}
+
+/// The ids of every finished part in an experiment folder, sorted.
+pub fn finished_parts(dir: &Path) -> Vec<String> {
+    part_ids(dir)
+        .into_iter()
+        .filter(|id| part_finished(dir, id))
+        .collect()
+}
+
+/// What `dembal collect --check` finds in an experiment folder.
+#[derive(Clone, Debug, Default)]
+pub struct PartsCheck {
+    /// Finished parts (readable, with rows).
+    pub finished: usize,
+    /// Part files that are empty, truncated or not Parquet, or runs parts without rows, with
+    /// the reason: the merge skips their runs, `dembal run` redoes them.
+    pub broken: Vec<(PathBuf, String)>,
+    /// Part folders without a runs part (a run going on, or killed; redone by `dembal run`).
+    pub unfinished: Vec<String>,
+    /// The count of parts the merged runs table came from (`None`: no table, or none
+    /// recorded).
+    pub merged_from: Option<usize>,
+    /// Finished parts whose runs part is newer than the merged runs table.
+    pub newer: Vec<String>,
+}
+
+impl PartsCheck {
+    /// Whether the merged tables miss something a merge now would add or drop.
+    pub fn stale(&self) -> bool {
+        self.merged_from != Some(self.finished) || !self.newer.is_empty()
+    }
+}
+
+/// Checks every part of an experiment folder and the merged tables against them, reading
+/// only the parts' footers.
+pub fn check_parts(dir: &Path) -> PartsCheck {
+    let mut out = PartsCheck::default();
+    let table = dir.join("runs.parquet");
+    let merged_at = std::fs::metadata(&table).and_then(|m| m.modified()).ok();
+    out.merged_from = merged_parts(&table);
+    let mut ids: Vec<String> = std::fs::read_dir(dir.join("parts"))
+        .map(|rd| {
+            rd.flatten()
+                .filter(|e| e.path().is_dir())
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    ids.sort();
+    for id in ids {
+        let pd = part_dir(dir, &id);
+        if !pd.join("runs.parquet").is_file() {
+            out.unfinished.push(id);
+            continue;
+        }
+        let problems = id_problems(&pd);
+        if problems.is_empty() {
+            out.finished += 1;
+            let at = std::fs::metadata(pd.join("runs.parquet")).and_then(|m| m.modified());
+            if let (Ok(at), Some(merged)) = (at, merged_at) {
+                if at > merged {
+                    out.newer.push(id);
+                }
+            }
+        }
+        out.broken.extend(problems);
+    }
+    out
+}
+
+/// The problems of one run's part files (the runs part must have rows; a missing steps part
+/// is a replay's).
+fn id_problems(pd: &Path) -> Vec<(PathBuf, String)> {
+    TABLES
+        .iter()
+        .map(|t| pd.join(format!("{t}.parquet")))
+        .filter(|p| p.is_file())
+        .filter_map(|p| {
+            let need_rows = p.ends_with("runs.parquet");
+            part_problem(&p, need_rows).map(|why| (p, why))
+        })
+        .collect()
 }
 
 /// Concatenates frames whose columns may differ: a missing column is null, a column whose
@@ -437,26 +578,64 @@ pub fn concat(frames: Vec<DataFrame>) -> PolarsResult<DataFrame> {
     polars::functions::concat_df_diagonal(&out)
 }
 
-/// Row counts of the merged tables.
+/// Row counts of the merged tables, and the parts left out.
 #[derive(Clone, Debug, Default)]
 pub struct Merged {
     pub runs: usize,
     pub steps: usize,
     pub lb_events: usize,
+    /// Parts merged (one per finished run).
+    pub parts: usize,
+    /// Part files that could not be read or were empty, with the reason: their runs were
+    /// left out of every table (a warning on stderr names each).
+    pub skipped: Vec<(PathBuf, String)>,
 }
 
 /// Merges every finished part into `runs.parquet`, `steps.parquet` and `lb_events.parquet`.
+/// A run whose part files cannot be read, or whose runs part is empty, is left out of all
+/// three tables with a warning naming the file, never an error: one damaged part must not
+/// block every later merge. Each table records how many parts it came from.
 pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
-    let ids = finished_parts(dir);
     let mut merged = Merged::default();
-    for table in TABLES {
+    // Every run's parts read first, so a run with one bad file leaves every table.
+    let mut parts: Vec<Vec<Option<DataFrame>>> = Vec::new();
+    for id in part_ids(dir) {
+        let pd = part_dir(dir, &id);
         let mut frames = Vec::new();
-        for id in &ids {
-            let p = part_dir(dir, id).join(format!("{table}.parquet"));
-            if p.is_file() {
-                frames.push(read_part(&p)?);
+        let mut bad = None;
+        for table in TABLES {
+            let p = pd.join(format!("{table}.parquet"));
+            if !p.is_file() {
+                frames.push(None);
+                continue;
+            }
+            match read_part(&p) {
+                Ok(df) if df.height() == 0 && table == "runs" => {
+                    bad = Some((p, "no rows".to_string()));
+                    break;
+                }
+                Ok(df) => frames.push(Some(df)),
+                Err(e) => {
+                    bad = Some((p, format!("{e:#}")));
+                    break;
+                }
             }
         }
+        match bad {
+            Some((p, why)) => {
+                eprintln!(
+                    "warning: merge: skipping run {id}: part {} is unusable ({why}); \
+                     `dembal run` redoes it",
+                    p.display()
+                );
+                merged.skipped.push((p, why));
+            }
+            None => parts.push(frames),
+        }
+    }
+    merged.parts = parts.len();
+    for (k, table) in TABLES.into_iter().enumerate() {
+        let mut frames: Vec<DataFrame> = parts.iter_mut().filter_map(|f| f[k].take()).collect();
         // Empty parts add nothing but their columns; keep them only if all are empty.
         if frames.iter().any(|f| f.height() > 0) {
             frames.retain(|f| f.height() > 0);
@@ -477,7 +656,11 @@ pub fn merge(dir: &Path) -> anyhow::Result<Merged> {
             "steps" => merged.steps = df.height(),
             _ => merged.lb_events = df.height(),
         }
-        write_parquet(&dir.join(format!("{table}.parquet")), &mut df)?;
+        write_merged(
+            &dir.join(format!("{table}.parquet")),
+            &mut df,
+            Some(merged.parts),
+        )?;
     }
     Ok(merged)
 }

@@ -31,7 +31,7 @@ mod records;
 mod simulation;
 
 pub use crate::balance::LbEvent;
-pub use digest::{state_digest, states_digest};
+pub use digest::{history_digest, history_entries, state_digest, states_digest, Digests};
 pub use driver::{run, run_with};
 pub use error::SimError;
 pub use insertion::Inserter;

@@ -68,6 +68,9 @@ pub struct RunSummary {
     /// Hash of the particle states (decomposition-independent: the same for every rank count,
     /// partitioner, weight and scheme).
     pub state_digest: String,
+    /// Hash of the contact history (tangential and rolling, in id-pair order): as
+    /// decomposition-independent as the state digest.
+    pub history_digest: String,
     pub rebuilds: u64,
     pub rayleigh_time_s: f64,
     pub hertz_time_s: f64,
@@ -257,6 +260,7 @@ impl<T: Transport> Simulation<'_, T> {
         let comm_wait_max_s = self.dom.transport.max(&wait);
         let comm_wait_mean_s = self.dom.transport.sum(&wait) / self.balancer.ranks as f64;
         let state_digest = self.digest();
+        let history_digest = self.history_digest();
         let mut metrics = self.metrics();
         let series: Vec<(f64, &Metrics)> = records.iter().map(|r| (r.time, &r.metrics)).collect();
         metrics.extend(cases::series_summary(scene.case, &series, scene.end_time));
@@ -280,6 +284,7 @@ impl<T: Transport> Simulation<'_, T> {
             peak_memory_bytes: peak_memory_bytes(),
             bytes_per_particle: bytes / n.max(1) as f64,
             state_digest,
+            history_digest,
             rebuilds: self.dom.rebuilds,
             rayleigh_time_s: scene.limits.rayleigh_s,
             hertz_time_s: scene.limits.hertz_s,

@@ -203,4 +203,35 @@ impl<'a, T: Transport> Simulation<'a, T> {
         }
         super::state_digest(&self.dom.stores())
     }
+
+    /// Hash of the contact history (see `digest::history_entries`); collective under MPI.
+    pub fn history_digest(&mut self) -> String {
+        let local: Vec<Vec<super::digest::HistoryEntry>> = self
+            .dom
+            .ranks
+            .iter()
+            .map(|r| super::history_entries(&r.store))
+            .collect();
+        if !self.dom.distributed() {
+            return super::history_digest(local.into_iter().flatten().collect());
+        }
+        let bytes = local
+            .iter()
+            .map(|e| super::digest::encode_history(e))
+            .collect();
+        let all = self.dom.transport.allgather(bytes);
+        super::history_digest(
+            all.iter()
+                .flat_map(|b| super::digest::decode_history(b))
+                .collect(),
+        )
+    }
+
+    /// The state and the history digest; collective under MPI.
+    pub fn digests(&mut self) -> super::Digests {
+        super::Digests {
+            state: self.digest(),
+            history: self.history_digest(),
+        }
+    }
 }
