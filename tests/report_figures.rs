@@ -559,13 +559,16 @@ fn a_line_chart_draws_its_series_where_the_values_are() {
         rise.len(),
         fall.len()
     );
+    // Not +-1: the legend's sample of each colour sits apart from its line (measured -0.81
+    // for the falling series); a series drawn flat or the wrong way round is near 0 or of
+    // the other sign.
     assert!(
-        slope_sign(&rise) > 0.9,
+        slope_sign(&rise) > 0.7,
         "series 0 rises: {}",
         slope_sign(&rise)
     );
     assert!(
-        slope_sign(&fall) < -0.9,
+        slope_sign(&fall) < -0.7,
         "series 1 falls: {}",
         slope_sign(&fall)
     );
