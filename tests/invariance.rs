@@ -11,7 +11,8 @@ use dembal::dem::neighbour::CellGrid;
 use dembal::domain::{Decomposition, Domain, InProcess};
 use dembal::sim::Simulation;
 
-use crate::scenes::{balance_sets, insertion, Material, SceneToml};
+use crate::scenes::{assert_same_state, balance_sets, insertion, Material, SceneToml};
+use dembal::sim::Digests;
 
 /// A bed in the making, the contact-rich scene both the invariance and the MPI tests run: two
 /// streams of particles thrown at each other and at the floor of a small box, with rolling
@@ -51,7 +52,7 @@ const STEPS: u64 = 2000;
 /// events, the particles migrated, every rank's counted work of every step, and the ranks'
 /// measured CPU seconds summed over the run.
 struct Run {
-    digests: Vec<String>,
+    digests: Vec<Digests>,
     lb_events: Vec<LbEvent>,
     migrated: u64,
     counted: Vec<Vec<[u64; 14]>>,
@@ -114,7 +115,7 @@ fn run(sets: &[String], threads: usize) -> Run {
     for _ in 0..STEPS {
         let o = sim.step().unwrap_or_else(|e| panic!("{sets:?}: {e}"));
         out.migrated += o.migrated;
-        out.digests.push(sim.digest());
+        out.digests.push(sim.digests());
         out.counted
             .push(sim.dom.ranks.iter().map(|r| counters(&r.work)).collect());
     }
@@ -125,25 +126,28 @@ fn run(sets: &[String], threads: usize) -> Run {
 }
 
 /// The digest after every step (plus the balancing steps and migrations seen).
-fn digests(sets: &[String], threads: usize) -> (Vec<String>, usize, u64) {
+fn digests(sets: &[String], threads: usize) -> (Vec<Digests>, usize, u64) {
     let r = run(sets, threads);
     (r.digests, r.lb_events.len(), r.migrated)
 }
 
-fn reference() -> &'static Vec<String> {
-    static REF: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+fn reference() -> &'static Vec<Digests> {
+    static REF: std::sync::OnceLock<Vec<Digests>> = std::sync::OnceLock::new();
     REF.get_or_init(|| digests(&[], 1).0)
 }
 
 fn assert_same(sets: &[String], threads: usize) -> (usize, u64) {
     let r = reference();
     let (d, events, migrated) = digests(sets, threads);
+    assert_eq!(d.len(), r.len());
     for (k, (a, b)) in r.iter().zip(&d).enumerate() {
-        assert_eq!(
+        assert_same_state(
             a,
             b,
-            "{sets:?} on {threads} thread(s): state differs from one rank at step {}",
-            k + 1
+            &format!(
+                "{sets:?} on {threads} thread(s): vs one rank at step {}",
+                k + 1
+            ),
         );
     }
     (events, migrated)
@@ -213,7 +217,10 @@ fn any_decomposition_gives_the_one_rank_states() {
 /// lists are rebuilt, never the forces).
 #[test]
 fn one_rank_with_frequent_balancing_matches() {
-    assert_same(&sets(1, "sfc-hilbert", "linear", "frequent"), 1);
+    let (events, migrated) = assert_same(&sets(1, "sfc-hilbert", "linear", "frequent"), 1);
+    // The balancing happened (every 25 steps), and on one rank nothing can migrate.
+    assert_eq!(events, (STEPS / 25) as usize);
+    assert_eq!(migrated, 0);
 }
 
 /// Threads change nothing but the wall clock: the same decomposition on 1, 2 and 4 threads
