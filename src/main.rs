@@ -67,6 +67,13 @@ enum Cmd {
         /// slowest rank). A trace is recorded at this interval unless --trace-every says.
         #[arg(long = "count-window", value_name = "STEPS")]
         count_window: Option<u64>,
+        /// Continue from this checkpoint (written by `[output] checkpoint_every` or on
+        /// SIGUSR1) to the scene's end_time; balance.* may differ (it repartitions).
+        #[arg(long, value_name = "CHECKPOINT")]
+        restart: Option<PathBuf>,
+        /// With --restart: accept a checkpoint written by another dembal version.
+        #[arg(long, requires = "restart")]
+        force: bool,
     },
     /// Run an experiment matrix: every unfinished run, results under results/<name>/.
     Run {
@@ -178,10 +185,32 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    if matches!(
+        cli.cmd,
+        Cmd::Sim { .. } | Cmd::Run { .. } | Cmd::RunOne { .. }
+    ) {
+        // SIGUSR1 (Slurm's warning before the time limit): checkpoint at the next step and
+        // exit with INTERRUPTED_EXIT instead of dying.
+        dembal::util::signal::install_checkpoint_signal();
+    }
     if let Err(e) = run(cli) {
         eprintln!("error: {e:#}");
-        std::process::exit(1);
+        std::process::exit(if interrupted(&e) {
+            dembal::sim::INTERRUPTED_EXIT
+        } else {
+            1
+        });
     }
+}
+
+/// Whether an error is a run stopped by SIGUSR1 with its checkpoint written.
+fn interrupted(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<dembal::sim::SimError>(),
+            Some(dembal::sim::SimError::Interrupted { .. })
+        ) || c.downcast_ref::<dembal::runner::Interrupted>().is_some()
+    })
 }
 
 /// An experiment file with its `--set`s and `--output`, and its plan of runs.
@@ -298,6 +327,14 @@ fn sim_mpi(scene: &Path, set: &[String], opts: &dembal::sim::SimOptions, json: b
             }
             Ok(())
         }
+        Err(e @ dembal::sim::SimError::Interrupted { .. }) => {
+            // Every process stops at the same step (the request is reduced).
+            if rank == 0 {
+                eprintln!("error: running {}: {e}", scene.display());
+            }
+            drop(session);
+            std::process::exit(dembal::sim::INTERRUPTED_EXIT);
+        }
         Err(e) => {
             eprintln!(
                 "error: rank {rank} of {size}: running {}: {e}",
@@ -357,6 +394,8 @@ fn run(cli: Cli) -> Result<()> {
             trace_every,
             cost_model,
             count_window,
+            restart,
+            force,
         } => {
             let opts = dembal::sim::SimOptions {
                 quiet,
@@ -368,6 +407,8 @@ fn run(cli: Cli) -> Result<()> {
                     .map(|p| dembal::cost::CostModel::load(&p))
                     .transpose()?,
                 count_window,
+                restart,
+                force,
                 ..Default::default()
             };
             if transport == TransportKind::Mpi {
@@ -422,6 +463,13 @@ fn run(cli: Cli) -> Result<()> {
             );
             for f in &out.failed {
                 println!("  FAILED {} [{}]: {}", f.id, f.label, f.error);
+            }
+            if let Some(i) = out.interrupted.first() {
+                println!(
+                    "  {} run(s) stopped by SIGUSR1 with a checkpoint; `dembal run` again resumes them",
+                    out.interrupted.len()
+                );
+                return Err(i.clone().into());
             }
             anyhow::ensure!(
                 out.all_passed(),

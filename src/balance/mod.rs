@@ -16,7 +16,7 @@
 
 use crate::util::choice::{impl_choice, Choice};
 use partitioners::{grid, CsrGraph, PartitionError, PartitionInfo, Partitioner, Problem};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How a cell's particle count becomes a weight.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -193,7 +193,7 @@ pub fn rank_loads(owner: &[u32], weights: &[f64], ranks: usize) -> Vec<f64> {
 }
 
 /// One rebalance, as recorded in the results' lb_events table.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LbEvent {
     pub step: u64,
     pub time: f64,

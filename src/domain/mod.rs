@@ -31,10 +31,12 @@
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub mod rank;
+pub mod restart;
 pub mod transport;
 pub mod wire;
 
 pub use rank::{Rank, RankTrace, RankWork, StageTimes};
+pub use restart::{DomainState, SavedParticle};
 pub use transport::{Envelope, InProcess, Transport};
 
 use crate::dem::check::{most_energetic, Verdict};
@@ -162,6 +164,9 @@ pub struct Domain<T: Transport = InProcess> {
     pub time: f64,
     pub step: u64,
     pub rebuilds: u64,
+    /// The step of the last neighbour build (0: the one before the first step); a restart
+    /// rebuilds the lists of then (`restart`).
+    last_build: u64,
     frames: Vec<WallFrame>,
     wall_travel: f64,
     /// Lists are stale (insertion, start): the next step must rebuild.
@@ -249,6 +254,7 @@ impl<T: Transport> Domain<T> {
             time: 0.0,
             step: 0,
             rebuilds: 0,
+            last_build: 0,
             frames,
             wall_travel: 0.0,
             dirty: true,
@@ -397,6 +403,11 @@ impl<T: Transport> Domain<T> {
             first: self.step + 1,
             ..Default::default()
         });
+    }
+
+    /// Whether a trace is being recorded (`trace_on`).
+    pub fn tracing(&self) -> bool {
+        self.trace.is_some()
     }
 
     /// Ends the trace's current interval at this step and starts the next one.
@@ -613,6 +624,7 @@ impl<T: Transport> Domain<T> {
         });
         self.exchange();
         self.rebuilds += 1;
+        self.last_build = self.step;
         self.wall_travel = 0.0;
         self.dirty = false;
         let removed: Vec<f64> = self.ranks.iter().map(|r| r.removed as f64).collect();

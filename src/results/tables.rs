@@ -356,8 +356,10 @@ pub fn write_parts(
 }
 
 /// Removes what an interrupted run left behind: temporary files, and part folders without
-/// their runs part (an unfinished run; it is redone). Returns how many folders went.
-pub fn clean_partial(dir: &Path) -> std::io::Result<usize> {
+/// their runs part (an unfinished run; it is redone), except the files named `*.<keep>`
+/// in them (the interrupted run's checkpoints, which it resumes from); a folder left with
+/// none goes. Returns how many folders were cleaned.
+pub fn clean_partial(dir: &Path, keep: &str) -> std::io::Result<usize> {
     let mut removed = 0;
     if let Ok(entries) = std::fs::read_dir(dir) {
         for e in entries.flatten() {
@@ -371,12 +373,32 @@ pub fn clean_partial(dir: &Path) -> std::io::Result<usize> {
         for e in entries.flatten() {
             let p = e.path();
             if p.is_dir() && !p.join("runs.parquet").is_file() {
-                std::fs::remove_dir_all(&p)?;
+                clean_unfinished(&p, keep)?;
                 removed += 1;
             }
         }
     }
     Ok(removed)
+}
+
+/// Empties an unfinished part folder but for its `*.<keep>` files; removes it if none.
+pub fn clean_unfinished(part: &Path, keep: &str) -> std::io::Result<()> {
+    let suffix = format!(".{keep}");
+    let mut kept = false;
+    for e in std::fs::read_dir(part)?.flatten() {
+        let p = e.path();
+        if p.is_file() && e.file_name().to_string_lossy().ends_with(&suffix) {
+            kept = true;
+        } else if p.is_dir() {
+            std::fs::remove_dir_all(&p)?;
+        } else {
+            std::fs::remove_file(&p)?;
+        }
+    }
+    if !kept {
+        std::fs::remove_dir(part)?;
+    }
+    Ok(())
 }
 
 /// The ids of every finished part in an experiment folder, sorted.

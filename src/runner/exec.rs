@@ -6,13 +6,25 @@
 //! A run is finished when `parts/<id>/runs.parquet` exists. A failed run leaves only
 //! `failed/<id>.json` (its error and parameters), is never a row of the tables and is tried
 //! again by the next `dembal run`; one failure does not stop the others unless `fail_fast`.
+//!
+//! A run resumes, not only a matrix: a simulated run writes its checkpoints (scene key
+//! `output.checkpoint_every`, e.g. `[set] "output.checkpoint_every" = 0.1`) into its part
+//! folder, and a run that was interrupted (killed, a node lost, SIGUSR1 before a time limit)
+//! continues from the latest one the next time the runner or its array task runs it; the
+//! checkpoints go when its parts are written. The runner sets no cadence by default: a
+//! checkpoint costs a write of every particle's state and history, which the short runs of
+//! most studies would pay for nothing, while SIGUSR1 (Slurm's warning before the time limit,
+//! the usual way a cluster run is cut short) writes one on demand at no cost until then.
+//! A checkpoint the run cannot restart from (another code version) is set aside and the run
+//! starts over. Stopped by SIGUSR1, a run is neither finished nor failed: the runner starts
+//! no more runs and `dembal run` / `run-one` exit with `sim::INTERRUPTED_EXIT`.
 
 use super::spec::{lookup, Experiment, Plan, RunKind, RunSpec};
 use crate::balance::LbEvent;
 use crate::replay::ReplayOutcome;
 use crate::results::provenance::{utc_now, Provenance};
 use crate::results::tables::{self, frame, lb_event_schema, Cell, Merged, Row};
-use crate::sim::{self, SimOptions, SimOutcome, StepRecord};
+use crate::sim::{self, checkpoint, SimError, SimOptions, SimOutcome, StepRecord};
 use crate::util::atomic_write;
 use crate::util::progress::Reporter;
 use crate::util::text::column_name;
@@ -21,6 +33,15 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
+
+/// A run stopped by SIGUSR1 after writing its checkpoint (resumed from it next time).
+#[derive(Clone, Debug, thiserror::Error)]
+#[error("run {id} stopped by SIGUSR1 at step {step}: checkpoint {}", path.display())]
+pub struct Interrupted {
+    pub id: String,
+    pub step: u64,
+    pub path: std::path::PathBuf,
+}
 
 #[derive(Clone, Debug)]
 pub struct ExecOptions {
@@ -45,15 +66,17 @@ pub struct ExecOutcome {
     pub skipped: usize,
     pub passed: usize,
     pub failed: Vec<Failure>,
-    /// Not started because of `fail_fast`.
+    /// Not started because of `fail_fast`, or because SIGUSR1 stopped the runner.
     pub not_run: usize,
+    /// Stopped by SIGUSR1 with a checkpoint (resumed next time).
+    pub interrupted: Vec<Interrupted>,
     pub merged: Merged,
     pub wall_s: f64,
 }
 
 impl ExecOutcome {
     pub fn all_passed(&self) -> bool {
-        self.failed.is_empty() && self.not_run == 0
+        self.failed.is_empty() && self.not_run == 0 && self.interrupted.is_empty()
     }
 }
 
@@ -97,8 +120,8 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
         .with_context(|| format!("creating {}", dir.display()))?;
     std::fs::create_dir_all(dir.join("failed"))?;
     let _lock = lock(dir)?;
-    let cleaned =
-        tables::clean_partial(dir).with_context(|| format!("cleaning {}", dir.display()))?;
+    let cleaned = tables::clean_partial(dir, checkpoint::EXTENSION)
+        .with_context(|| format!("cleaning {}", dir.display()))?;
     write_manifest(exp, plan, dir)?;
     let prov = Provenance::gather();
     let todo: Vec<&RunSpec> = plan
@@ -130,13 +153,14 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
     let next = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
     let failures = Mutex::new(Vec::new());
+    let interrupted = Mutex::new(Vec::new());
     let passed = AtomicUsize::new(0);
     let started = AtomicUsize::new(0);
     let jobs = opts.jobs.max(1).min(todo.len().max(1));
     std::thread::scope(|s| {
         for _ in 0..jobs {
             s.spawn(|| loop {
-                if stop.load(Ordering::SeqCst) {
+                if stop.load(Ordering::SeqCst) || crate::util::signal::checkpoint_requested() {
                     break;
                 }
                 let i = next.fetch_add(1, Ordering::SeqCst);
@@ -152,6 +176,12 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
                     Ok(()) => {
                         passed.fetch_add(1, Ordering::SeqCst);
                         reporter.run_finished(line, &spec.id, &label, secs, None);
+                    }
+                    Err(e) if e.downcast_ref::<Interrupted>().is_some() => {
+                        let error = format!("{e:#}");
+                        reporter.run_finished(line, &spec.id, &label, secs, Some(&error));
+                        let i = e.downcast::<Interrupted>().expect("an interruption");
+                        interrupted.lock().expect("no poisoned lock").push(i);
                     }
                     Err(e) => {
                         let error = format!("{e:#}");
@@ -172,6 +202,7 @@ pub fn execute(exp: &Experiment, plan: &Plan, opts: &ExecOptions) -> anyhow::Res
     reporter.finish();
     outcome.passed = passed.into_inner();
     outcome.failed = failures.into_inner().expect("no poisoned lock");
+    outcome.interrupted = interrupted.into_inner().expect("no poisoned lock");
     outcome.not_run = todo.len() - started.into_inner();
     outcome.merged =
         tables::merge(dir).with_context(|| format!("merging the tables of {}", dir.display()))?;
@@ -202,7 +233,8 @@ pub fn run_planned(exp: &Experiment, plan: &Plan, spec: &RunSpec) -> anyhow::Res
     std::fs::create_dir_all(dir.join("failed"))?;
     let pd = tables::part_dir(dir, &spec.id);
     if pd.exists() {
-        std::fs::remove_dir_all(&pd).with_context(|| format!("removing {}", pd.display()))?;
+        tables::clean_unfinished(&pd, checkpoint::EXTENSION)
+            .with_context(|| format!("cleaning {}", pd.display()))?;
     }
     let prov = Provenance::gather();
     run_one(exp, plan, spec, &prov, 1)?;
@@ -242,23 +274,35 @@ fn run_one(
     let dir = exp.output.as_path();
     let started = utc_now();
     let t = Instant::now();
+    let pd = tables::part_dir(dir, &spec.id);
     let opts = SimOptions {
         quiet: true,
         vtu: Some(false),
+        restart: resume_from(&pd, spec),
+        checkpoint_dir: Some(pd.clone()),
         ..Default::default()
     };
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &spec.kind {
         RunKind::Sim => sim::run(&spec.scene, &opts)
             .map(|o| Output::Sim(Box::new(o)))
-            .map_err(|e| e.to_string()),
+            .map_err(|e| match e {
+                SimError::Interrupted { step, path } => Err(Interrupted {
+                    id: spec.id.clone(),
+                    step,
+                    path,
+                }),
+                e => Ok(e.to_string()),
+            }),
         RunKind::Replay(t) => t
             .run(&spec.scene.balance)
             .map(Output::Replay)
-            .map_err(|e| format!("{}: {e}", t.file.display())),
+            .map_err(|e| Ok(format!("{}: {e}", t.file.display()))),
     }));
     let outcome = match result {
         Ok(Ok(out)) => Ok(out),
-        Ok(Err(e)) => Err(anyhow::anyhow!("{e}")),
+        // Not a failure: the checkpoint is kept and the run resumes next time.
+        Ok(Err(Err(i))) => return Err(i.into()),
+        Ok(Err(Ok(e))) => Err(anyhow::anyhow!("{e}")),
         Err(panic) => {
             let msg = panic
                 .downcast_ref::<String>()
@@ -285,6 +329,10 @@ fn run_one(
             )?;
             if failed_marker.exists() {
                 std::fs::remove_file(&failed_marker)?;
+            }
+            // The run is finished: its checkpoints are of no more use.
+            for (_, p) in checkpoint::list(&pd) {
+                let _ = std::fs::remove_file(p);
             }
             Ok(())
         }
@@ -313,6 +361,33 @@ fn run_one(
             atomic_write(&failed_marker, text.as_bytes())
                 .with_context(|| format!("writing {}", failed_marker.display()))?;
             Err(e)
+        }
+    }
+}
+
+/// The latest checkpoint of an interrupted run in its part folder, if the run can restart
+/// from it; one it cannot (another code version, a damaged file) is renamed `*.refused` and
+/// the run starts over.
+fn resume_from(pd: &Path, spec: &RunSpec) -> Option<std::path::PathBuf> {
+    if !matches!(spec.kind, RunKind::Sim) {
+        return None;
+    }
+    let (step, path) = checkpoint::list(pd).pop()?;
+    match checkpoint::peek(&path, &spec.scene, false) {
+        Ok(_) => {
+            eprintln!(
+                "run {}: resuming from {} at step {step}",
+                spec.id,
+                path.display()
+            );
+            Some(path)
+        }
+        Err(e) => {
+            eprintln!("run {}: starting over: {e}", spec.id);
+            for (_, p) in checkpoint::list(pd) {
+                let _ = std::fs::rename(&p, p.with_extension("refused"));
+            }
+            None
         }
     }
 }
@@ -353,7 +428,12 @@ fn write_run(
     run.str("scene_file", spec.scene_file.display().to_string());
     run.str("sim_command", spec.sim_command());
     run.push("jobs", Cell::Int(jobs as i64));
-    run.push_json(&out.summary()?);
+    let mut summary = out.summary()?;
+    if let Some(m) = summary.as_object_mut() {
+        // Removed once the parts are written (see `run_one`).
+        m.remove("checkpoints");
+    }
+    run.push_json(&summary);
     run.push("run_wall_s", Cell::Float(run_wall_s));
     provenance_cells(&mut run, &prov, started);
     run.str("finished_utc", utc_now());

@@ -4,7 +4,9 @@
 //! table's keys sorted, so neither the order of keys in a file nor the order of axes in an
 //! experiment matters) and the repeat index. The scene file's path, the experiment's name and
 //! the code version are not part of it: moving a file or changing the code does not invalidate
-//! finished runs (the code version is recorded in the provenance columns instead).
+//! finished runs (the code version is recorded in the provenance columns instead). Nor is
+//! `output.checkpoint_every`: how often a run saves its state changes none of its rows, so
+//! turning checkpoints on for a study keeps its finished runs.
 //!
 //! A replayed run computes from a trace, not from its scene alone: its id hashes the trace
 //! file's digest (and the cost file's, when the scene names one) with the resolved scene
@@ -20,9 +22,15 @@ pub const ID_LEN: usize = 12;
 
 /// The id of the run that computes `scene_doc` as repeat `repeat`.
 pub fn run_id(scene_doc: &toml::Value, repeat: u32) -> String {
+    let mut doc = scene_doc.clone();
+    if let Some(out) = doc.get_mut("output").and_then(|o| o.as_table_mut()) {
+        if out.remove("checkpoint_every").is_some() && out.is_empty() {
+            doc.as_table_mut().map(|t| t.remove("output"));
+        }
+    }
     let mut h = Sha256::new();
     h.update(b"dembal-run-v1\n");
-    h.update(canonical_json(scene_doc).as_bytes());
+    h.update(canonical_json(&doc).as_bytes());
     h.update(format!("\nrepeat={repeat}").as_bytes());
     hex(&h.finalize(), ID_LEN)
 }

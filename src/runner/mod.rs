@@ -12,7 +12,7 @@ pub mod slurm;
 pub mod spec;
 pub mod traced;
 
-pub use exec::{execute, run_planned, ExecOptions, ExecOutcome, SingleOutcome};
+pub use exec::{execute, run_planned, ExecOptions, ExecOutcome, Interrupted, SingleOutcome};
 pub use spec::{load, Experiment, Plan, RunSpec};
 
 use std::fmt::Write as _;

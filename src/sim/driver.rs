@@ -1,7 +1,11 @@
 //! The step loop of a run: steps the `Simulation` to the scene's end time, samples the time
 //! series at `output.every`, writes VTU and grid frames at `output.vtu_every`, draws the rank
-//! pictures asked for, shows progress and makes the summary.
+//! pictures asked for, shows progress, writes checkpoints (every `output.checkpoint_every`,
+//! keeping the last two, and one on SIGUSR1, after which the run stops) and makes the
+//! summary. A restart (`SimOptions::restart`) continues the loop from a checkpoint's step
+//! with its sampled series, events and sums.
 
+use super::checkpoint::{self, TraceState};
 use super::{rank_threads, SimError, SimOptions, SimOutcome, Simulation};
 use crate::config::Scene;
 use crate::domain::{InProcess, Transport};
@@ -36,7 +40,16 @@ pub fn run_with<T: Transport>(
     let dt = scene.phys.dt;
     let total = steps_in(scene.end_time, dt);
     let root = transport.hosted().start == 0;
-    let mut sim = Simulation::with_transport(scene, transport, threads)?;
+    let restart = match &opts.restart {
+        Some(p) => Some((p.clone(), checkpoint::load_for(p, scene, opts.force)?)),
+        None => None,
+    };
+    let mut sim = match &restart {
+        Some((_, ck)) => Simulation::from_checkpoint(scene, transport, threads, ck)?,
+        None => Simulation::with_transport(scene, transport, threads)?,
+    };
+    let first = sim.dom.step + 1;
+    let restarted_at = restart.as_ref().map(|(_, ck)| ck.header.step);
     if let Some(m) = &opts.cost_model {
         sim.ledger.model = m.clone();
     }
@@ -62,6 +75,36 @@ pub fn run_with<T: Transport>(
     let mut records = Vec::new();
     let mut pictures = opts.rank_pictures.clone();
     pictures.sort_by(f64::total_cmp);
+    // Pictures of times before a restart were drawn by the interrupted run.
+    pictures.retain(|&t| sim.dom.time < t - 0.5 * dt);
+    let ck_dir = opts
+        .checkpoint_dir
+        .clone()
+        .unwrap_or_else(|| Path::new(&scene.output.dir).to_path_buf());
+    let ck_every = scene
+        .output
+        .checkpoint_every
+        .map_or(0, |t| steps_in(t, dt).max(1));
+    // The checkpoints of this run still kept (the one restarted from counts if it is here).
+    let mut kept: Vec<std::path::PathBuf> = Vec::new();
+    let mut saved_trace = None;
+    if let Some((path, ck)) = restart {
+        records = ck.body.records;
+        saved_trace = ck.body.trace;
+        if path.parent() == Some(ck_dir.as_path())
+            && path == checkpoint::path_for(&ck_dir, &scene.name, ck.header.step)
+        {
+            kept.push(path.clone());
+        }
+        if !opts.quiet && root {
+            eprintln!(
+                "restart: {} at step {} (t = {} s)",
+                path.display(),
+                ck.header.step,
+                ck.header.time
+            );
+        }
+    }
     let trace_every = match &opts.trace {
         Some(_) if scene.balance.weights.model == crate::balance::WeightModel::Cost => {
             return Err(SimError::Setup(
@@ -75,6 +118,30 @@ pub fn run_with<T: Transport>(
                 "--trace records in process only (run it without --transport mpi)".into(),
             ))
         }
+        Some(_) if restarted_at.is_some() => match saved_trace.take() {
+            // A trace must cover the run from its start: the checkpoint's closed intervals
+            // and its open one (restored with the domain) continue it.
+            Some(t) => {
+                let asked = opts.trace_every.map(|e| steps_in(e, dt).max(1));
+                if asked.is_some_and(|a| a != t.every) {
+                    return Err(SimError::Setup(format!(
+                        "--trace-every: the checkpoint's trace has intervals of {} steps, \
+                         not {}",
+                        t.every,
+                        asked.unwrap_or(0)
+                    )));
+                }
+                saved_trace = Some(t);
+                saved_trace.as_ref().map_or(0, |t| t.every)
+            }
+            None => {
+                return Err(SimError::Setup(
+                    "--trace with --restart: the checkpoint was written without a trace, and \
+                     a trace must cover the run from its start"
+                        .into(),
+                ))
+            }
+        },
         Some(_) => {
             let every = opts.trace_every.unwrap_or(sim.ledger.window as f64 * dt);
             if !(every.is_finite() && every > 0.0) {
@@ -87,9 +154,10 @@ pub fn run_with<T: Transport>(
         }
         None => 0,
     };
-    let mut intervals = Vec::new();
+    let mut intervals = saved_trace.map(|t| t.intervals).unwrap_or_default();
+    let hosted = sim.dom.ranks.len();
     let loop_start = Instant::now();
-    for step in 1..=total {
+    for step in first..=total {
         sim.step()?;
         if trace_every > 0 && (step % trace_every == 0 || step == total) {
             intervals.extend(sim.dom.trace_close());
@@ -110,11 +178,57 @@ pub fn run_with<T: Transport>(
             let path = Path::new(&scene.output.dir).join(format!("{}_ranks_{t}s.png", scene.name));
             sim.rank_picture(&path, root).map_err(SimError::Io)?;
         }
+        // SIGUSR1: under MPI every process must agree, so it is reduced, and only at
+        // sampling steps (a collective per step would cost more than it saves).
+        let stop = if sim.dom.distributed() {
+            step % sample_every == 0 && {
+                let flag = crate::util::signal::checkpoint_requested() as u8 as f64;
+                sim.dom.transport.max(&vec![flag; hosted]) > 0.0
+            }
+        } else {
+            crate::util::signal::checkpoint_requested()
+        };
+        if stop || (ck_every > 0 && step % ck_every == 0 && step < total) {
+            let path = checkpoint::path_for(&ck_dir, &scene.name, step);
+            let t0 = Instant::now();
+            let trace = (trace_every > 0).then(|| TraceState {
+                every: trace_every,
+                intervals: intervals.clone(),
+            });
+            let ck = sim.checkpoint(&records, trace);
+            if root {
+                let bytes = checkpoint::write(&path, &ck)?;
+                if !opts.quiet {
+                    let n = sim.dom.n_particles();
+                    eprintln!(
+                        "checkpoint: {} at step {step} ({bytes} bytes, {:.0} bytes per \
+                         particle, {:.3} s)",
+                        path.display(),
+                        bytes as f64 / n.max(1) as f64,
+                        t0.elapsed().as_secs_f64()
+                    );
+                }
+            }
+            kept.retain(|p| p != &path);
+            kept.push(path.clone());
+            while kept.len() > 2 {
+                let old = kept.remove(0);
+                if root {
+                    let _ = std::fs::remove_file(&old);
+                }
+            }
+            if stop {
+                progress.finish();
+                return Err(SimError::Interrupted { step, path });
+            }
+        }
     }
     progress.finish();
     let loop_wall = loop_start.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
-    let summary = sim.summary(wall, loop_wall, &records);
+    let mut summary = sim.summary(wall, loop_wall, &records);
+    summary.checkpoints = kept.iter().map(|p| p.display().to_string()).collect();
+    summary.restarted_from_step = restarted_at;
     let trace = match &opts.trace {
         Some(path) if root => {
             let grid = &sim.dom.decomp.grid;

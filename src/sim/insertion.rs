@@ -5,6 +5,17 @@ use crate::config::Scene;
 use crate::dem::insertion::InsertionPlan;
 use crate::dem::{ParticleState, V3};
 use crate::util::steps_in;
+use serde::{Deserialize, Serialize};
+
+/// Where the schedule stands (for a checkpoint): per plan the next batch and the particles
+/// placed so far, the next particle id, the particles inserted. A batch's placement is
+/// seeded by the plan's seed and the batch index, so this is the whole random state.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InserterState {
+    pub batches: Vec<(usize, usize)>,
+    pub next_id: u64,
+    pub inserted: usize,
+}
 
 /// Pending insertion batches, in the order they fire.
 pub struct Inserter {
@@ -21,6 +32,31 @@ impl Inserter {
             next_id,
             inserted: 0,
         }
+    }
+
+    pub fn state(&self) -> InserterState {
+        InserterState {
+            batches: self.plans.iter().map(|(_, n, d)| (*n, *d)).collect(),
+            next_id: self.next_id,
+            inserted: self.inserted,
+        }
+    }
+
+    /// Continues from a saved state of the same scene's schedule.
+    pub fn restore(&mut self, st: &InserterState) -> Result<(), String> {
+        if st.batches.len() != self.plans.len() {
+            return Err(format!(
+                "the checkpoint has {} insertion plans, the scene {}",
+                st.batches.len(),
+                self.plans.len()
+            ));
+        }
+        for ((_, n, d), &(sn, sd)) in self.plans.iter_mut().zip(&st.batches) {
+            (*n, *d) = (sn, sd);
+        }
+        self.next_id = st.next_id;
+        self.inserted = st.inserted;
+        Ok(())
     }
 
     /// Whether any batch is due at `step`: cheap, so the (many) steps where nothing is

@@ -15,6 +15,7 @@
 use super::LbEvent;
 use crate::cost::{CostModel, Counts, Feature, Sample, Stage, StageSeconds};
 use crate::domain::{Domain, Rank, Transport};
+use serde::{Deserialize, Serialize};
 
 /// Per-rank figures of one step, gathered to every process (see `row_of`).
 pub(super) type RankRow = [f64; ROW];
@@ -113,6 +114,32 @@ pub struct Ledger {
     pub samples: Vec<Sample>,
 }
 
+/// The sums of a `Ledger` (for a checkpoint): everything but the cost model and the grid,
+/// which come from the scene and the options. Per-rank vectors are in rank order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LedgerState {
+    pub particle_steps: u64,
+    pub slowest_s: f64,
+    pub mean_s: f64,
+    pub counted_slowest_s: f64,
+    pub counted_mean_s: f64,
+    pub rank_cpu_s: f64,
+    pub ghosts_sum: f64,
+    pub lb_time_s: f64,
+    pub counted_lb_s: f64,
+    pub migrated_lb: u64,
+    pub imbalance_max: f64,
+    pub counted_lost_s: f64,
+    pub window: u64,
+    pub window_steps: u64,
+    pub window_build: Vec<f64>,
+    pub window_rest: Vec<f64>,
+    pub stage_totals: Vec<[f64; 5]>,
+    pub interval_cpu: Vec<f64>,
+    pub interval_slowest: f64,
+    pub interval_mean: f64,
+}
+
 /// The figures of one sampling interval (see `Ledger::take_interval`).
 pub struct Interval {
     /// Each rank's seconds summed over the interval's steps.
@@ -152,6 +179,74 @@ impl Ledger {
             interval_stages: vec![StageSeconds::default(); ranks],
             samples: Vec::new(),
         }
+    }
+
+    pub fn state(&self) -> LedgerState {
+        LedgerState {
+            particle_steps: self.particle_steps,
+            slowest_s: self.slowest_s,
+            mean_s: self.mean_s,
+            counted_slowest_s: self.counted_slowest_s,
+            counted_mean_s: self.counted_mean_s,
+            rank_cpu_s: self.rank_cpu_s,
+            ghosts_sum: self.ghosts_sum,
+            lb_time_s: self.lb_time_s,
+            counted_lb_s: self.counted_lb_s,
+            migrated_lb: self.migrated_lb,
+            imbalance_max: self.imbalance_max,
+            counted_lost_s: self.counted_lost_s,
+            window: self.window,
+            window_steps: self.window_steps,
+            window_build: self.window_build.clone(),
+            window_rest: self.window_rest.clone(),
+            stage_totals: self.stage_totals.clone(),
+            interval_cpu: self.interval_cpu.clone(),
+            interval_slowest: self.interval_slowest,
+            interval_mean: self.interval_mean,
+        }
+    }
+
+    /// Continues from saved sums. On another rank count the open counting window is closed
+    /// (booked as a shorter window: its ranks are gone) and each new rank starts from the
+    /// mean of the old ranks' stage totals and interval seconds. The counting window's
+    /// length is the options' (`window`), not the saved one.
+    pub fn restore(&mut self, st: &LedgerState) {
+        let ranks = self.window_build.len();
+        self.particle_steps = st.particle_steps;
+        self.slowest_s = st.slowest_s;
+        self.mean_s = st.mean_s;
+        self.counted_slowest_s = st.counted_slowest_s;
+        self.counted_mean_s = st.counted_mean_s;
+        self.rank_cpu_s = st.rank_cpu_s;
+        self.ghosts_sum = st.ghosts_sum;
+        self.lb_time_s = st.lb_time_s;
+        self.counted_lb_s = st.counted_lb_s;
+        self.migrated_lb = st.migrated_lb;
+        self.imbalance_max = st.imbalance_max;
+        self.counted_lost_s = st.counted_lost_s;
+        self.window_steps = st.window_steps;
+        self.window_build = st.window_build.clone();
+        self.window_rest = st.window_rest.clone();
+        self.interval_slowest = st.interval_slowest;
+        self.interval_mean = st.interval_mean;
+        if st.window_build.len() == ranks {
+            self.stage_totals = st.stage_totals.clone();
+            self.interval_cpu = st.interval_cpu.clone();
+            return;
+        }
+        self.close_window();
+        self.window_build = vec![0.0; ranks];
+        self.window_rest = vec![0.0; ranks];
+        let old = st.stage_totals.len().max(1) as f64;
+        let mut mean = [0.0; 5];
+        for t in &st.stage_totals {
+            for (m, x) in mean.iter_mut().zip(t) {
+                *m += x / old;
+            }
+        }
+        self.stage_totals = vec![mean; ranks];
+        let cpu = st.interval_cpu.iter().sum::<f64>() / old;
+        self.interval_cpu = vec![cpu; ranks];
     }
 
     /// Keep every rank's counts and stage seconds of every sampling interval as a sample

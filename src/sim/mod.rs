@@ -11,8 +11,10 @@
 //! - `digest`: the decomposition-independent state digest;
 //! - `frames`: VTU and grid frames and rank pictures of the current state (formats in
 //!   `output`);
-//! - `driver`: `run` and `run_with`, the loop to the end time with sampling, output and
-//!   progress;
+//! - `driver`: `run` and `run_with`, the loop to the end time with sampling, output,
+//!   progress, checkpoints (`[output] checkpoint_every`, and one on SIGUSR1) and restarts;
+//! - `checkpoint`: the checkpoint file (layout, header checks: same scene, same code
+//!   version unless forced);
 //! - `error`: `SimError`.
 //!
 //! The same driver runs one rank per process under MPI (`run_with` and an `MpiTransport`):
@@ -21,6 +23,7 @@
 //! gathered through the transport, so every process computes the same summary and rank 0
 //! writes it. The per-rank figures are then wall-clock seconds (see `Transport::wall_clocks`).
 
+pub mod checkpoint;
 mod digest;
 mod driver;
 mod error;
@@ -31,11 +34,12 @@ mod records;
 mod simulation;
 
 pub use crate::balance::LbEvent;
+pub use checkpoint::Checkpoint;
 pub use digest::{state_digest, states_digest};
 pub use driver::{run, run_with};
 pub use error::SimError;
-pub use insertion::Inserter;
-pub use ledger::Ledger;
+pub use insertion::{Inserter, InserterState};
+pub use ledger::{Ledger, LedgerState};
 pub use records::{RunSummary, StepRecord, COUNTED_NOTE, MODELLED_NOTE, MPI_NOTE};
 pub use simulation::{Simulation, StepOutcome};
 
@@ -63,7 +67,17 @@ pub struct SimOptions {
     /// Keep every rank's counts and measured stage seconds of every sampling interval
     /// (`SimOutcome::samples`, for `dembal calibrate`).
     pub collect_samples: bool,
+    /// Continue from this checkpoint instead of starting at step 0 (`dembal sim --restart`).
+    pub restart: Option<std::path::PathBuf>,
+    /// Restart from a checkpoint of another code version.
+    pub force: bool,
+    /// Where checkpoints go (default `output.dir`).
+    pub checkpoint_dir: Option<std::path::PathBuf>,
 }
+
+/// The exit code of a run stopped by SIGUSR1 after writing its checkpoint (EX_TEMPFAIL of
+/// sysexits.h: try again later). A Slurm task that exits with it is requeued and continues.
+pub const INTERRUPTED_EXIT: i32 = 75;
 
 pub struct SimOutcome {
     pub summary: RunSummary,

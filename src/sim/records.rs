@@ -11,11 +11,11 @@ use crate::dem::neighbour::HistoryRows;
 use crate::dem::Store;
 use crate::domain::Transport;
 use crate::util::peak_memory_bytes;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One sampled step of the time series. Load figures cover the interval since the previous
 /// sample: per-rank thread CPU seconds summed over its steps (balancing rebuilds excluded).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepRecord {
     pub step: u64,
     pub time: f64,
@@ -130,6 +130,14 @@ pub struct RunSummary {
     /// the slowest and the mean rank; zero in process.
     pub comm_wait_max_s: f64,
     pub comm_wait_mean_s: f64,
+    /// The checkpoints this run wrote that are still kept (`[output] checkpoint_every`, the
+    /// last two), oldest first.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub checkpoints: Vec<String>,
+    /// The step of the checkpoint this run was restarted from (`dembal sim --restart`, or a
+    /// runner resuming an interrupted run).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub restarted_from_step: Option<u64>,
     pub metrics: Metrics,
 }
 
@@ -330,6 +338,8 @@ impl<T: Transport> Simulation<'_, T> {
             measured_wall_s,
             comm_wait_max_s,
             comm_wait_mean_s,
+            checkpoints: Vec::new(),
+            restarted_from_step: None,
             metrics,
         }
     }

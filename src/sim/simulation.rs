@@ -3,9 +3,10 @@
 //! call, `Balancer::rebalance`), runs the physics on every rank and books the ranks' work.
 //! The step loop around it (sampling, output, progress) is `driver`'s.
 
+use super::checkpoint::{Body, Checkpoint, Header, TraceState};
 use super::insertion::Inserter;
 use super::ledger::{rank_rows, Ledger};
-use super::{rank_threads, LbEvent, SimError};
+use super::{rank_threads, LbEvent, SimError, StepRecord};
 use crate::balance::{Balancer, Costs, WeightModel};
 use crate::config::Scene;
 use crate::dem::neighbour::CellGrid;
@@ -50,6 +51,42 @@ impl<'a, T: Transport> Simulation<'a, T> {
         transport: T,
         threads: usize,
     ) -> Result<Self, SimError> {
+        let mut sim = Self::setup(scene, transport, threads, None)?;
+        sim.dom.insert(&scene.particles);
+        sim.insert_due(0)?;
+        sim.dom.prime();
+        sim.trace_for_cost_weight()?;
+        Ok(sim)
+    }
+
+    /// The scene on `transport`, continuing from a checkpoint (already checked against the
+    /// scene, `checkpoint::check`). The saved owner map is kept when the rank count,
+    /// partitioner and background grid are the saved ones; otherwise the run starts from the
+    /// initial partition of its own setting, as a fresh run would, and the physics is the
+    /// same (the decomposition never changes it).
+    pub fn from_checkpoint(
+        scene: &'a Scene,
+        transport: T,
+        threads: usize,
+        ck: &Checkpoint,
+    ) -> Result<Self, SimError> {
+        let mut sim = Self::setup(scene, transport, threads, Some(ck))?;
+        sim.dom.restore(&ck.body.domain);
+        sim.inserter
+            .restore(&ck.body.inserter)
+            .map_err(SimError::Checkpoint)?;
+        sim.lb_events = ck.body.lb_events.clone();
+        sim.ledger.restore(&ck.body.ledger);
+        sim.trace_for_cost_weight()?;
+        Ok(sim)
+    }
+
+    fn setup(
+        scene: &'a Scene,
+        transport: T,
+        threads: usize,
+        ck: Option<&Checkpoint>,
+    ) -> Result<Self, SimError> {
         let b = &scene.balance;
         if transport.size() != b.ranks {
             return Err(SimError::Setup(format!(
@@ -71,12 +108,20 @@ impl<'a, T: Transport> Simulation<'a, T> {
             phys.dt,
         )
         .map_err(SimError::Partition)?;
-        let (owner, _) = balancer.initial().map_err(SimError::Partition)?;
+        let owner = match ck {
+            Some(ck)
+                if ck.header.ranks == b.ranks
+                    && ck.header.partitioner == b.partitioner
+                    && ck.header.grid_dims == grid.dims =>
+            {
+                ck.body.domain.owner.clone()
+            }
+            _ => balancer.initial().map_err(SimError::Partition)?.0,
+        };
         let grid_cells = grid.n_cells();
         let decomp = Decomposition::new(grid, b.ranks, owner);
-        let mut dom = Domain::new(phys.clone(), decomp, transport, threads);
-        dom.insert(&scene.particles);
-        let mut sim = Simulation {
+        let dom = Domain::new(phys.clone(), decomp, transport, threads);
+        Ok(Simulation {
             scene,
             dom,
             balancer,
@@ -88,21 +133,51 @@ impl<'a, T: Transport> Simulation<'a, T> {
                 &b.partitioner,
                 grid_cells,
             ),
-        };
-        sim.insert_due(0)?;
-        sim.dom.prime();
-        if b.weights.model == WeightModel::Cost {
-            if sim.dom.distributed() {
-                return Err(SimError::Setup(
-                    "balance.weight = \"cost\" runs in process only (the per-cell work is not \
-                     gathered under MPI)"
-                        .into(),
-                ));
-            }
-            // The cells' counted work since the last check is the cost weight's input.
-            sim.dom.trace_on();
+        })
+    }
+
+    /// The cost weight reads the cells' counted work since the last check (a trace).
+    fn trace_for_cost_weight(&mut self) -> Result<(), SimError> {
+        if self.scene.balance.weights.model != WeightModel::Cost || self.dom.tracing() {
+            return Ok(());
         }
-        Ok(sim)
+        if self.dom.distributed() {
+            return Err(SimError::Setup(
+                "balance.weight = \"cost\" runs in process only (the per-cell work is not \
+                 gathered under MPI)"
+                    .into(),
+            ));
+        }
+        self.dom.trace_on();
+        Ok(())
+    }
+
+    /// The run's state now, with the sampled series and a trace's closed intervals
+    /// (collective under MPI: every process gets all of it).
+    pub fn checkpoint(&mut self, records: &[StepRecord], trace: Option<TraceState>) -> Checkpoint {
+        let grid = &self.dom.decomp.grid;
+        let header = Header {
+            code_version: super::checkpoint::CODE_VERSION.to_string(),
+            scene: self.scene.name.clone(),
+            scene_hash: super::checkpoint::scene_hash(&self.scene.doc),
+            scene_doc: crate::util::text::canonical_json(&self.scene.doc),
+            step: self.dom.step,
+            time: self.dom.time,
+            ranks: self.balancer.ranks,
+            partitioner: self.scene.balance.partitioner.clone(),
+            grid_dims: grid.dims,
+        };
+        Checkpoint {
+            header,
+            body: Body {
+                domain: self.dom.snapshot(),
+                inserter: self.inserter.state(),
+                ledger: self.ledger.state(),
+                lb_events: self.lb_events.clone(),
+                records: records.to_vec(),
+                trace,
+            },
+        }
     }
 
     fn insert_due(&mut self, step: u64) -> Result<(), SimError> {

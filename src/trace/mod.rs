@@ -25,10 +25,11 @@
 
 pub mod file;
 
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Sums of one background cell over an interval.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CellSums {
     /// Particles assigned to this cell (their cell at the last build), summed over steps.
     pub particle_steps: u64,
@@ -43,7 +44,7 @@ pub struct CellSums {
 }
 
 /// Sums of one pair of cells (lower index first; equal for pairs inside one cell).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PairSums {
     /// Listed pair slots, summed over steps.
     pub slot_steps: u64,
@@ -54,7 +55,7 @@ pub struct PairSums {
 }
 
 /// One interval of the trace: steps `first..=last`.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Interval {
     pub first: u64,
     pub last: u64,

@@ -2,12 +2,13 @@
 //! it imports nothing of the crate): a seeded random generator, the state digest, process
 //! measurements (thread CPU time, peak memory), atomic file writes (`files`), canonical text of
 //! values and column names (`text`), progress on stderr (`progress`), the one rule that turns
-//! simulated time into steps (`time`) and the one pattern for values chosen by name
-//! (`choice`).
+//! simulated time into steps (`time`), the one pattern for values chosen by name
+//! (`choice`) and SIGUSR1 as a checkpoint request (`signal`).
 
 pub mod choice;
 pub mod files;
 pub mod progress;
+pub mod signal;
 pub mod text;
 pub mod time;
 

@@ -202,6 +202,8 @@ pub struct RawOutput {
     /// Simulated seconds between VTU frames (default: `every`).
     pub vtu_every: Option<f64>,
     pub dir: Option<String>,
+    /// Simulated seconds between checkpoints (none by default).
+    pub checkpoint_every: Option<f64>,
 }
 
 #[derive(Deserialize, Debug, Clone, Default)]
