@@ -13,7 +13,7 @@ use crate::scenes::balance_sets;
 
 const CHECK_EVERY: u64 = 250;
 
-fn preset(name: &str) -> PathBuf {
+pub(crate) fn preset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("experiments/scenes")
         .join(format!("{name}-small.toml"))
@@ -21,7 +21,7 @@ fn preset(name: &str) -> PathBuf {
 
 /// The shrinking overrides of each preset: fewer particles, inserted close to where they
 /// settle, walls moving from the start, and a short run.
-fn shrink(name: &str) -> Vec<String> {
+pub(crate) fn shrink(name: &str) -> Vec<String> {
     let v: &[&str] = match name {
         // 600 particles dropped from 1 cm above the mantle, which turns 6x faster than the
         // preset's (surface speed 0.6 m/s) so the bed is dragged along within the run.

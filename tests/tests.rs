@@ -11,6 +11,7 @@ mod parquet_python;
 mod physics;
 mod replay_runs;
 mod report_figures;
+mod restart;
 mod runner;
 mod scene_errors;
 mod scenes;
