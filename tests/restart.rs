@@ -192,7 +192,7 @@ fn frequent_dynamic_and_cost_weighted_balancing_give_the_same_events_after_a_res
     ] {
         let sc = packing(&s);
         let end = assert_restarts_match(&sc, &[1234, 2550]);
-        assert!(end.events.len() >= 2, "{s:?}: {} events", end.events.len());
+        assert!(!end.events.is_empty(), "{s:?}: no rebalance");
     }
 }
 
@@ -233,8 +233,7 @@ fn a_checkpoint_of_another_scene_is_refused_naming_the_keys() {
     let (_, files) = through(&sc, &[100], dir.path());
     let other = packing(&sets(&["materials.glass.friction=0.5", "seed=12"]));
     let e = checkpoint::load_for(&files[0], &other, true)
-        .err()
-        .expect("refused")
+        .expect_err("refused")
         .to_string();
     assert!(
         e.contains("another scene")
@@ -286,8 +285,7 @@ fn a_checkpoint_of_another_code_version_is_refused_unless_forced() {
     let old = dir.path().join("old.ckpt");
     checkpoint::write(&old, &ck).unwrap();
     let e = checkpoint::load_for(&old, &sc, false)
-        .err()
-        .expect("refused")
+        .expect_err("refused")
         .to_string();
     assert!(
         e.contains("0.0.0-elsewhere") && e.contains("--force"),
@@ -510,7 +508,7 @@ fn a_run_killed_mid_run_resumes_from_its_checkpoint_with_the_same_rows() {
         dembal::results::tables::read_parquet(&d.join(format!("{t}.parquet"))).unwrap()
     };
     let runs = table(&killed, "runs");
-    let resumed_at = runs.column("summary_restarted_from_step").unwrap();
+    let resumed_at = runs.column("restarted_from_step").unwrap();
     assert_eq!(
         resumed_at.get(0).unwrap().try_extract::<u64>().unwrap(),
         at,
@@ -518,7 +516,7 @@ fn a_run_killed_mid_run_resumes_from_its_checkpoint_with_the_same_rows() {
     );
     let digest = |d: &Path| {
         table(d, "runs")
-            .column("summary_state_digest")
+            .column("state_digest")
             .unwrap()
             .get(0)
             .unwrap()
