@@ -97,6 +97,13 @@ enum Cmd {
         /// bit-identical on any count.
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
         threads: Option<u32>,
+        /// Continue from this checkpoint (written by `[output] checkpoint_every` or on
+        /// SIGUSR1) to the scene's end_time; balance.* may differ (it repartitions).
+        #[arg(long, value_name = "CHECKPOINT")]
+        restart: Option<PathBuf>,
+        /// With --restart: accept a checkpoint written by another dembal version.
+        #[arg(long, requires = "restart")]
+        force: bool,
     },
     /// Run an experiment matrix: every unfinished run, results under results/<name>/.
     Run {
@@ -269,10 +276,32 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    if matches!(
+        cli.cmd,
+        Cmd::Sim { .. } | Cmd::Run { .. } | Cmd::RunOne { .. }
+    ) {
+        // SIGUSR1 (Slurm's warning before the time limit): checkpoint at the next step and
+        // exit with INTERRUPTED_EXIT instead of dying.
+        dembal::util::signal::install_checkpoint_signal();
+    }
     if let Err(e) = run(cli) {
         eprintln!("error: {e:#}");
-        std::process::exit(1);
+        std::process::exit(if interrupted(&e) {
+            dembal::sim::INTERRUPTED_EXIT
+        } else {
+            1
+        });
     }
+}
+
+/// Whether an error is a run stopped by SIGUSR1 with its checkpoint written.
+fn interrupted(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<dembal::sim::SimError>(),
+            Some(dembal::sim::SimError::Interrupted { .. })
+        ) || c.downcast_ref::<dembal::runner::Interrupted>().is_some()
+    })
 }
 
 /// An experiment file with its `--set`s and `--output`, and its plan of runs.
@@ -392,6 +421,14 @@ fn sim_mpi(scene: &Path, set: &[String], opts: &dembal::sim::SimOptions, json: b
                 print_summary(&out.summary, json)?;
             }
             Ok(())
+        }
+        Err(e @ dembal::sim::SimError::Interrupted { .. }) => {
+            // Every process stops at the same step (the request is reduced).
+            if rank == 0 {
+                eprintln!("error: running {}: {e}", scene.display());
+            }
+            drop(session);
+            std::process::exit(dembal::sim::INTERRUPTED_EXIT);
         }
         Err(e) => {
             eprintln!(
@@ -570,6 +607,8 @@ fn run(cli: Cli) -> Result<()> {
             cost_model,
             count_window,
             threads,
+            restart,
+            force,
         } => {
             let opts = dembal::sim::SimOptions {
                 quiet,
@@ -583,6 +622,8 @@ fn run(cli: Cli) -> Result<()> {
                     .transpose()?,
                 count_window,
                 threads: threads.map(|t| t as usize),
+                restart,
+                force,
                 ..Default::default()
             };
             if transport == TransportKind::Mpi {
@@ -655,6 +696,13 @@ fn run(cli: Cli) -> Result<()> {
             );
             for f in &out.failed {
                 println!("  FAILED {} [{}]: {}", f.id, f.label, f.error);
+            }
+            if let Some(i) = out.interrupted.first() {
+                println!(
+                    "  {} run(s) stopped by SIGUSR1 with a checkpoint; `dembal run` again resumes them",
+                    out.interrupted.len()
+                );
+                return Err(i.clone().into());
             }
             anyhow::ensure!(
                 out.all_passed(),

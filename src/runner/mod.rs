@@ -14,7 +14,8 @@ pub mod spec;
 pub mod traced;
 
 pub use exec::{
-    execute, execute_with, run_planned, run_planned_on, ExecOptions, ExecOutcome, SingleOutcome,
+    execute, execute_with, run_planned, run_planned_on, ExecOptions, ExecOutcome, Interrupted,
+    SingleOutcome,
 };
 pub use launch::{Launch, Launcher};
 pub use spec::{load, Experiment, Plan, RunSpec};

@@ -205,6 +205,8 @@ pub struct RawOutput {
     #[serde(default)]
     pub grid: bool,
     pub dir: Option<String>,
+    /// Simulated seconds between checkpoints (none by default).
+    pub checkpoint_every: Option<f64>,
 }
 
 #[derive(Deserialize, Debug, Clone, Default)]
