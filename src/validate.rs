@@ -5,7 +5,9 @@
 //! Cases: Hertz impacts sphere-sphere and sphere-wall (duration, peak overlap, peak force),
 //! restitution for e = 0, 0.2, ..., 1, an oblique impact in gross sliding against rigid-body
 //! impulse formulas, free fall, slide to roll (5/7 v0), rolling against constant rolling
-//! resistance (deceleration 5/7 mu_r g) and the energy of an elastic ball over 20 bounces.
+//! resistance (deceleration 5/7 mu_r g), against viscous rolling resistance (exponential decay
+//! at the rate 5/7 mu_r g) and the energy of an elastic ball over 20 bounces. Every loop that
+//! waits for an event is bounded by steps, so a broken law fails its row instead of hanging.
 
 use crate::config::scene::parse_scene;
 use crate::dem::stability::{hertz_max_force, hertz_max_overlap};
@@ -21,6 +23,27 @@ pub struct Row {
     pub tolerance: f64,
     pub absolute: bool,
     pub pass: bool,
+}
+
+/// Steps `sys` until `done`, at most `max` steps: whether it got there. A broken contact or
+/// rolling law then fails its row (see `bounded`) instead of hanging the suite.
+fn step_until(sys: &mut DemSystem, max: u64, done: impl Fn(&DemSystem) -> bool) -> bool {
+    for _ in 0..max {
+        if done(sys) {
+            return true;
+        }
+        sys.step().expect("finite");
+    }
+    done(sys)
+}
+
+/// The measured figure, or NaN (a failed row) when its loop hit the step limit.
+fn bounded(reached: bool, measured: f64) -> f64 {
+    if reached {
+        measured
+    } else {
+        f64::NAN
+    }
 }
 
 fn rel(case: impl Into<String>, expected: f64, measured: f64, tolerance: f64) -> Row {
@@ -245,13 +268,14 @@ fn restitution_cases(rows: &mut Vec<Row>) {
     let dt = HERTZ_DURATION_CONSTANT * dmax / v / 1000.0;
     let body = particle([0.0, 0.0, 1.01 * R], [0.0, 0.0, -v], [0.0; 3]) + FLOOR;
     let mut sys = scene(&body, dt, 1.0, 0.0, &material(0.5, 0.0, 0.0));
-    while !(sys.particles().pos[0].z > R && sys.particles().vel[0].z > 0.0) {
-        sys.step().expect("finite");
-    }
+    // The contact lasts about 1 000 steps; ten times that is a broken law, not a slow one.
+    let rebounded = step_until(&mut sys, 10_000, |s| {
+        s.particles().pos[0].z > R && s.particles().vel[0].z > 0.0
+    });
     rows.push(abs(
         "restitution sphere-wall e = 0.5",
         0.5,
-        sys.particles().vel[0].z / v,
+        bounded(rebounded, sys.particles().vel[0].z / v),
         1e-3,
     ));
 }
@@ -266,26 +290,27 @@ fn oblique_case(rows: &mut Vec<Row>) {
     let dt = HERTZ_DURATION_CONSTANT * dmax / vn / 2000.0;
     let body = particle([0.0, 0.0, 1.01 * R], [vt, 0.0, -vn], [0.0; 3]) + FLOOR;
     let mut sys = scene(&body, dt, 1.0, 0.0, &material(e, mu, 0.0));
-    while !(sys.particles().pos[0].z > R && sys.particles().vel[0].z > 0.0) {
-        sys.step().expect("finite");
-    }
+    // The contact lasts about 2 000 steps.
+    let rebounded = step_until(&mut sys, 20_000, |s| {
+        s.particles().pos[0].z > R && s.particles().vel[0].z > 0.0
+    });
     let p = sys.particles();
     rows.push(rel(
         "oblique gross sliding: tangential velocity after (m/s)",
         vt - mu * (1.0 + e) * vn,
-        p.vel[0].x,
+        bounded(rebounded, p.vel[0].x),
         2e-3,
     ));
     rows.push(rel(
         "oblique gross sliding: spin after (rad/s)",
         2.5 * mu * (1.0 + e) * vn / R,
-        p.omega[0].y,
+        bounded(rebounded, p.omega[0].y),
         2e-3,
     ));
     rows.push(abs(
         "oblique gross sliding: normal restitution",
         e,
-        p.vel[0].z / vn,
+        bounded(rebounded, p.vel[0].z / vn),
         1e-3,
     ));
 }
@@ -383,6 +408,48 @@ fn rolling_deceleration(
     ));
 }
 
+fn viscous_rolling_case(rows: &mut Vec<Row>) {
+    // The viscous law's torque is mu_r R* |F_n| |v_rot| (mu_r in s/m): on a sphere rolling
+    // without slip on the floor v_rot = v, so m a = -(5/7) M / R gives exponential decay,
+    // v(t) = v0 exp(-(5/7) mu_r g t), where the constant law decelerates linearly.
+    let (v0, mu_r) = (0.1, 0.1);
+    let mut sys = resting(
+        [v0, 0.0, 0.0],
+        [0.0, v0 / R, 0.0],
+        0.5,
+        0.5,
+        mu_r,
+        "viscous",
+    );
+    for _ in 0..2_500 {
+        sys.step().expect("finite");
+    }
+    let (t0, u0) = (sys.time, sys.particles().vel[0].x);
+    let mut mid = (t0, u0);
+    for k in 0..50_000 {
+        sys.step().expect("finite");
+        if k == 24_999 {
+            mid = (sys.time, sys.particles().vel[0].x);
+        }
+    }
+    let (t1, u1) = (sys.time, sys.particles().vel[0].x);
+    let rate = |(ta, ua): (f64, f64), (tb, ub): (f64, f64)| (ua / ub).ln() / (tb - ta);
+    rows.push(rel(
+        "viscous rolling resistance: decay rate of the speed (1/s)",
+        5.0 / 7.0 * mu_r * 9.81,
+        rate((t0, u0), (t1, u1)),
+        1e-2,
+    ));
+    // Exponential, not linear: the same rate over both halves, where a constant
+    // deceleration would be faster over the second (slower) half by the speed ratio.
+    rows.push(rel(
+        "viscous rolling resistance: second-half rate / first-half rate",
+        1.0,
+        rate(mid, (t1, u1)) / rate((t0, u0), mid),
+        5e-3,
+    ));
+}
+
 fn epsd_case(rows: &mut Vec<Row>) {
     // EPSD (Ai et al. 2011): while rolling, the spring torque sits at its limit
     // mu_r R* |F_n|, so the sphere decelerates like the constant model; once stopped it stays
@@ -392,9 +459,8 @@ fn epsd_case(rows: &mut Vec<Row>) {
     let mut sys = resting([v0, 0.0, 0.0], [0.0, v0 / R, 0.0], 0.5, 0.5, mu_r, "epsd");
     rolling_deceleration(rows, &mut sys, 10_000, mu_r, "EPSD");
     // Stops after v0 / a = 71 ms; run to 150 ms and look at the spin left.
-    while sys.time < 0.15 {
-        sys.step().expect("finite");
-    }
+    let steps = (0.15 / sys.phys.dt).ceil() as u64;
+    step_until(&mut sys, steps, |s| s.time >= 0.15);
     let mut wmax: f64 = 0.0;
     for _ in 0..5_000 {
         sys.step().expect("finite");
@@ -423,8 +489,12 @@ fn bouncing_ball_case(rows: &mut Vec<Row>) {
     let e0 = energy(&sys);
     let mut bounces = 0;
     let mut in_contact = false;
-    while bounces < 20 {
+    // 20 flights of 2 v / g each; twice that many steps is a ball that stopped bouncing.
+    let max_steps = (2.0 * 20.0 * 2.0 * vimp / 9.81 / dt) as u64;
+    let mut steps = 0;
+    while bounces < 20 && steps < max_steps {
         sys.step().expect("finite");
+        steps += 1;
         let touching = sys.particles().pos[0].z < R;
         if in_contact && !touching {
             bounces += 1;
@@ -434,7 +504,7 @@ fn bouncing_ball_case(rows: &mut Vec<Row>) {
     rows.push(rel(
         "elastic ball: energy after 20 bounces / initial",
         1.0,
-        energy(&sys) / e0,
+        bounded(bounces == 20, energy(&sys) / e0),
         1e-3,
     ));
     let _ = V3::zeros();
@@ -449,6 +519,7 @@ pub fn run_all() -> Vec<Row> {
     free_fall_case(&mut rows);
     slide_to_roll_case(&mut rows);
     rolling_resistance_case(&mut rows);
+    viscous_rolling_case(&mut rows);
     epsd_case(&mut rows);
     bouncing_ball_case(&mut rows);
     rows

@@ -618,7 +618,12 @@ fn stiff_next_to_soft_the_stiff_sets_the_limit_and_energy_is_recovered() {
     let sc = parse(&text, &["allow_unsafe_dt=true".into()]);
     // The Rayleigh time of the stiff material bounds the step (Y ratio 1e4: its wave speed is
     // 35x faster even at 7.8x the density).
-    assert_eq!(sc.limits.rayleigh_s, rayleigh_time(R, 7800.0, 1e11, 0.3));
+    // T_R of steel at R = 1 mm by hand (tests/formulas.rs): 1.528598e-6 s.
+    assert!(
+        (sc.limits.rayleigh_s / 1.528598e-6 - 1.0).abs() < 1e-6,
+        "{}",
+        sc.limits.rayleigh_s
+    );
     println!("stiff+soft: safe dt {safe:.3e} s, soft alone {soft_only:.3e} s");
     assert!(safe < 0.1 * soft_only);
     let err = parse_scene("hard.toml", &text, &[format!("dt={:e}", 0.9 * soft_only)])

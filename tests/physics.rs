@@ -11,16 +11,43 @@ use crate::scenes::{insertion, run_quiet, Material, SceneToml, Table};
 
 #[test]
 fn verification_suite_passes() {
-    let rows = dembal::validate::run_all();
-    let table = dembal::validate::table(&rows);
-    println!("{table}");
-    assert!(rows.len() >= 20, "suite lost cases:\n{table}");
-    let failed: Vec<_> = rows
+    // Through `dembal validate --json`, so its exit code is tested with the same run: 0 when
+    // every row passes, 1 with the count of failures on stderr otherwise.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dembal"))
+        .args(["validate", "--json"])
+        .output()
+        .unwrap();
+    let rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    let failed: Vec<String> = rows
         .iter()
-        .filter(|r| !r.pass)
-        .map(|r| r.case.clone())
+        .filter(|r| r["pass"] != true)
+        .map(|r| {
+            format!(
+                "{}: measured {} expected {}",
+                r["case"], r["measured"], r["expected"]
+            )
+        })
         .collect();
-    assert!(failed.is_empty(), "failed: {failed:?}\n{table}");
+    println!("{} rows, {} failed", rows.len(), failed.len());
+    assert!(rows.len() >= 20, "suite lost cases: {} rows", rows.len());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(if failed.is_empty() { 0 } else { 1 }),
+        "exit code against {} failed rows: {stderr}",
+        failed.len()
+    );
+    if !failed.is_empty() {
+        assert!(
+            stderr.contains(&format!(
+                "{} of {} verification cases failed",
+                failed.len(),
+                rows.len()
+            )),
+            "{stderr}"
+        );
+    }
+    assert!(failed.is_empty(), "failed: {failed:?}");
 }
 
 /// A small, contact-rich scene: 600 spheres dropped into a box, with rolling resistance.

@@ -1,8 +1,11 @@
 //! The one integration test binary: every test module links once.
 
 mod architecture;
+mod bad_input;
 mod balance_input;
 mod counted;
+mod formulas;
+mod fuzz_scenes;
 mod hard_cases;
 mod invariance;
 mod mpi;

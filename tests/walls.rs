@@ -727,9 +727,12 @@ fn lacey_index_of_segregated_and_random_beds() {
 #[test]
 fn beverloo_slot_rate() {
     // The small silo's outlet: w = 0.04 m, d = 5.833 mm, thickness 0.03 m, rho_b = 0.6 x 600.
+    // By hand from W = C rho_b sqrt(g) (w - k d)^(3/2) T with the published constants
+    // C = 1.03 (Mankoc et al. 2007) and k = 1.5 (Beverloo et al. 1961), not the code's:
+    // sqrt(9.81) = 3.132092, w - k d = 0.0312505 m, its 3/2 power 5.524404e-3,
+    // W = 1.03 * 360 * 3.132092 * 5.524404e-3 * 0.03 = 0.1924779 kg/s.
     let w = dembal::cases::silo::beverloo_slot(360.0, 9.81, 0.04, 0.005833, 0.03);
-    let expected = 1.03 * 360.0 * 9.81f64.sqrt() * (0.04 - 1.5 * 0.005833f64).powf(1.5) * 0.03;
-    close("Beverloo slot rate", expected, w, 1e-12);
+    close("Beverloo slot rate", 0.1924779, w, 1e-6);
     assert!((w - 0.19).abs() < 0.01);
 }
 

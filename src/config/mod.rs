@@ -49,11 +49,30 @@ pub fn from_value<T: serde::de::DeserializeOwned>(
     file: &str,
     v: toml::Value,
 ) -> Result<T, ConfigError> {
+    from_value_at(file, "", v)
+}
+
+/// `from_value` of a value found at the dotted key `at` of its file (empty: the whole file):
+/// the error's key is the full path from the file's top.
+pub fn from_value_at<T: serde::de::DeserializeOwned>(
+    file: &str,
+    at: &str,
+    v: toml::Value,
+) -> Result<T, ConfigError> {
+    let under = |key: String| match (at.is_empty(), key.is_empty()) {
+        (true, _) => key,
+        (false, true) => at.to_string(),
+        (false, false) => format!("{at}.{key}"),
+    };
     serde_path_to_error::deserialize(v).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner().to_string();
         // serde reports an unknown key at the path of its parent table; name the key itself.
-        let key = match unknown_field(&inner) {
+        // A missing key is reported at its table's path: name the key itself too.
+        let missing = inner
+            .strip_prefix("missing field `")
+            .and_then(|r| r.split('`').next());
+        let key = match unknown_field(&inner).or(missing) {
             Some(k) if path == "." || path.is_empty() => k.to_string(),
             // Newer serde_path_to_error versions already end the path with the unknown key.
             Some(k) if path == k || path.ends_with(&format!(".{k}")) => path,
@@ -61,7 +80,7 @@ pub fn from_value<T: serde::de::DeserializeOwned>(
             None if path == "." => String::new(),
             None => path,
         };
-        ConfigError::new(file, key, inner.trim())
+        ConfigError::new(file, under(key), inner.trim())
     })
 }
 

@@ -26,12 +26,18 @@
 //! "balance.ranks" = 4
 //! [[matrix.include]]                  # an extra run, exactly these keys
 //! "balance.scheme" = "dynamic"
+//! [limits]
+//! runs = 100000                       # the most runs the matrices may expand to (default)
 //! ```
 //!
 //! Rules:
 //! - `--set key=value` edits this document before it is read (keys as in the file, e.g.
 //!   `matrix.0.axes.balance.ranks=[2]`, `set.end_time=0.01`, `repeats=3`); a scene key for
 //!   every run is therefore `--set set.<key>=value`. One rule, no guessing which file is meant.
+//!   Keys follow TOML's key syntax (`config::overrides`); inside `set` and a matrix's tables a
+//!   quoted dotted segment means the nested key, as in the file: `matrix.0.axes."balance.ranks"`.
+//! - The runs are counted before any expansion (axes product plus include rows, times repeats)
+//!   and refused past `[limits] runs`; an exclude that removes every combination is an error.
 //! - A run's scene is its `[scenes]` file with `[set]`, then its matrix values, applied as
 //!   `dembal sim --set` overrides; repeats of seed mode "vary" add `seed = seed + r`.
 //! - No `case` axis: every scene of `[scenes]`. Exclude rows name axis keys only (a row that
@@ -81,7 +87,20 @@ struct RawExperiment {
     seed_mode: Option<String>,
     #[serde(default)]
     matrix: Vec<RawMatrix>,
+    #[serde(default)]
+    limits: RawExperimentLimits,
 }
+
+/// `[limits]` of an experiment: the most runs its matrices may expand to.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+struct RawExperimentLimits {
+    runs: Option<f64>,
+}
+
+/// The most runs an experiment may plan unless its `[limits] runs` says otherwise: every run's
+/// scene is loaded and validated before anything runs, and the plan is held in memory.
+pub const DEFAULT_MAX_RUNS: u64 = 100_000;
 
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
@@ -290,7 +309,11 @@ pub fn parse(path: &Path, text: &str, sets: &[String]) -> Result<Experiment, Con
     let file = path.display().to_string();
     let mut doc: toml::Value = toml::from_str(text).map_err(|e| err(&file, "", e.to_string()))?;
     normalize(&file, &mut doc)?;
-    overrides::apply_all(&file, &mut doc, sets)?;
+    for s in sets {
+        let (k, v) = overrides::parse(s).map_err(|m| err(&file, "", m))?;
+        let parts = overrides::parse_key(&k).map_err(|m| err(&file, k.as_str(), m))?;
+        overrides::apply_path(&file, &mut doc, &k, &scene_key_segments(parts), v)?;
+    }
     let raw: RawExperiment = config::from_value(&file, doc).map_err(|mut e| {
         if sets.iter().any(|s| s.split(['.', '=']).next().map(str::trim) == Some(e.key.as_str())) {
             e.message.push_str(" (--set edits the experiment file; a scene key for every run is --set set.KEY=VALUE)");
@@ -369,6 +392,35 @@ fn normalize(file: &str, doc: &mut toml::Value) -> Result<(), ConfigError> {
     Ok(())
 }
 
+/// The segments of a `--set` key with every segment inside a table of dotted scene keys
+/// (`set`, a matrix's `axes`, `zip`, `exclude` and `include` rows) split at its dots, as
+/// `normalize` nests the file's keys: `matrix.0.axes."balance.ranks"` is
+/// `matrix.0.axes.balance.ranks`, the key the file's `"balance.ranks" = [..]` became.
+fn scene_key_segments(parts: Vec<overrides::Segment>) -> Vec<overrides::Segment> {
+    use overrides::Segment;
+    let text: Vec<String> = parts.iter().map(Segment::text).collect();
+    let is_index = |n: usize| text.get(n).is_some_and(|t| t.parse::<usize>().is_ok());
+    let prefix = match text.first().map(String::as_str) {
+        Some("set") => 1,
+        Some("matrix") if is_index(1) => match text.get(2).map(String::as_str) {
+            Some("axes") => 3,
+            Some("zip" | "exclude" | "include") if is_index(3) => 4,
+            _ => return parts,
+        },
+        _ => return parts,
+    };
+    let mut out: Vec<Segment> = parts[..prefix.min(parts.len())].to_vec();
+    for p in parts.into_iter().skip(prefix) {
+        match p {
+            Segment::Key(k) if k.contains('.') => {
+                out.extend(k.split('.').map(|s| Segment::Key(s.to_string())))
+            }
+            other => out.push(other),
+        }
+    }
+    out
+}
+
 /// Flattens nested tables into `(dotted key, leaf)` pairs; a leaf is any value but a table.
 fn flatten_into(prefix: &str, t: toml::Table, out: &mut Vec<(String, toml::Value)>) {
     for (k, v) in t {
@@ -445,9 +497,74 @@ fn resolve(path: &Path, file: &str, raw: RawExperiment) -> Result<Experiment, Co
     if raw.matrix.is_empty() {
         return Err(err(file, "matrix", "no [[matrix]]: nothing to run"));
     }
+    let max_runs = match raw.limits.runs {
+        None => DEFAULT_MAX_RUNS,
+        Some(v) if v.is_finite() && v >= 1.0 && v < 1.8e19 => v.round() as u64,
+        Some(v) => {
+            return Err(err(
+                file,
+                "limits.runs",
+                format!("= {v}: must be a finite number >= 1"),
+            ))
+        }
+    };
     let mut matrices = Vec::new();
+    let mut total = 0.0;
     for (i, m) in raw.matrix.into_iter().enumerate() {
-        matrices.push(resolve_matrix(file, i, m, repeats, &scenes)?);
+        let m = resolve_matrix(file, i, m, repeats, &scenes)?;
+        // Counted before anything is expanded: the product of the axes, the include rows
+        // (each for every scene when it names none), times the repeats.
+        let product: f64 = m.axes.iter().map(|a| a.rows.len() as f64).product();
+        let product = if m.axes.is_empty() { 0.0 } else { product };
+        let included: f64 = m
+            .include
+            .iter()
+            .map(|r| {
+                if r.contains_key(CASE) {
+                    1.0
+                } else {
+                    scenes.len() as f64
+                }
+            })
+            .sum();
+        let runs = (product + included) * m.repeats as f64;
+        total += runs;
+        if runs > max_runs as f64 || total > max_runs as f64 {
+            let key = if (m.repeats as f64) > max_runs as f64 {
+                if raw.repeats == Some(m.repeats) {
+                    "repeats".to_string()
+                } else {
+                    format!("matrix.{i}.repeats")
+                }
+            } else {
+                format!("matrix.{i}")
+            };
+            return Err(err(
+                file,
+                key,
+                format!(
+                    "matrix {} expands to {} points x {} repeats = {} runs ({} with the matrices \
+                     before it), above the limit of {max_runs} runs (limits.runs); raise [limits] \
+                     runs in the experiment file to allow it",
+                    m.name,
+                    crate::config::scene::limits::figure_text(product + included),
+                    m.repeats,
+                    crate::config::scene::limits::figure_text(runs),
+                    crate::config::scene::limits::figure_text(total),
+                ),
+            ));
+        }
+        if !m.axes.is_empty() && !m.exclude.is_empty() && m.product_points().is_empty() {
+            return Err(err(
+                file,
+                format!("matrix.{i}.exclude"),
+                format!(
+                    "the exclude rows remove every one of the {} combinations of the axes",
+                    crate::config::scene::limits::figure_text(product)
+                ),
+            ));
+        }
+        matrices.push(m);
     }
     let output = match raw.output {
         Some(o) => PathBuf::from(o),
@@ -702,6 +819,13 @@ impl Matrix {
     /// The points of this matrix: the product of its axes less the excluded ones, then the
     /// include rows; `case` still inside each assignment (absent: every scene).
     pub fn points(&self) -> Vec<Assignment> {
+        let mut points = self.product_points();
+        points.extend(self.include.iter().cloned());
+        points
+    }
+
+    /// The product of the axes less the excluded points (none without axes).
+    pub fn product_points(&self) -> Vec<Assignment> {
         let mut points = Vec::new();
         if !self.axes.is_empty() {
             let mut acc: Vec<Assignment> = vec![Assignment::new()];
@@ -726,7 +850,6 @@ impl Matrix {
             });
             points.extend(acc);
         }
-        points.extend(self.include.iter().cloned());
         points
     }
 }

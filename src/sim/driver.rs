@@ -13,6 +13,38 @@ use crate::util::steps_in;
 use std::path::Path;
 use std::time::Instant;
 
+/// The `--picture-at` times, sorted: each finite, at or after 0 and at most the end time (a
+/// picture that would never be drawn is an error, not silence).
+fn picture_times(times: &[f64], end_time: f64, dt: f64) -> Result<Vec<f64>, SimError> {
+    for &t in times {
+        if !t.is_finite() || t < 0.0 || t > end_time + 0.5 * dt {
+            return Err(SimError::Setup(format!(
+                "--picture-at {t}: must be a finite time in [0, end_time = {end_time}] s"
+            )));
+        }
+    }
+    let mut t = times.to_vec();
+    t.sort_by(f64::total_cmp);
+    Ok(t)
+}
+
+/// Creates `output.dir`; an error names the folder (an existing file there is the usual one).
+fn output_dir(scene: &Scene) -> Result<(), SimError> {
+    let dir = Path::new(&scene.output.dir);
+    if dir.exists() && !dir.is_dir() {
+        return Err(SimError::Setup(format!(
+            "{}: key `output.dir` = {:?}: is an existing file, not a folder",
+            scene.file, scene.output.dir
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| {
+        SimError::Setup(format!(
+            "{}: key `output.dir` = {:?}: cannot create the folder: {e}",
+            scene.file, scene.output.dir
+        ))
+    })
+}
+
 /// Runs a scene on `balance.ranks` virtual ranks (one rank: one subdomain, no ghosts).
 pub fn run(scene: &Scene, opts: &SimOptions) -> Result<SimOutcome, SimError> {
     run_with(
@@ -50,18 +82,43 @@ pub fn run_with<T: Transport>(
     let sample_every = steps_in(scene.output.every, dt).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
     let vtu_every = steps_in(scene.output.vtu_every, dt).max(1);
+    // `--vtu` can turn frames on after the scene was checked: the output is checked again.
+    if let Some(msg) = scene.resources.output_refusal(vtu_on) {
+        return Err(SimError::Setup(format!("{}: {msg}", scene.file)));
+    }
+    let mut pictures = picture_times(&opts.rank_pictures, scene.end_time, dt)?;
+    let out_dir = Path::new(&scene.output.dir);
+    if (vtu_on || !pictures.is_empty()) && root {
+        output_dir(scene)?;
+    }
+    let output_bytes = scene.resources.estimate.output_bytes(vtu_on);
+    if root && !opts.quiet {
+        eprintln!(
+            "{}: {total} steps of {dt:e} s, {} particles at most; expected output {}{}",
+            scene.name,
+            scene.resources.estimate.particles,
+            crate::config::scene::limits::bytes_text(output_bytes),
+            if vtu_on {
+                format!(
+                    " ({} VTU frames in {})",
+                    scene.resources.estimate.frames, scene.output.dir
+                )
+            } else {
+                String::new()
+            }
+        );
+        for w in &scene.warnings {
+            eprintln!("warning: {}: {w}", scene.file);
+        }
+    }
     let mut vtu = if vtu_on && root {
-        Some(VtuSeries::new(Path::new(&scene.output.dir), &scene.name).map_err(SimError::Io)?)
+        Some(VtuSeries::new(out_dir, &scene.stem).map_err(SimError::Io)?)
     } else {
         None
     };
-    let mut grid_series = vtu
-        .as_ref()
-        .map(|_| GridSeries::new(Path::new(&scene.output.dir), &scene.name));
+    let mut grid_series = vtu.as_ref().map(|_| GridSeries::new(out_dir, &scene.stem));
     let mut progress = Steps::new(&scene.name, total, opts.quiet || !root);
     let mut records = Vec::new();
-    let mut pictures = opts.rank_pictures.clone();
-    pictures.sort_by(f64::total_cmp);
     let trace_every = match &opts.trace {
         Some(_) if scene.balance.weights.model == crate::balance::WeightModel::Cost => {
             return Err(SimError::Setup(
@@ -107,14 +164,15 @@ pub fn run_with<T: Transport>(
             .is_some_and(|&t| sim.dom.time >= t - 0.5 * dt)
         {
             let t = pictures.remove(0);
-            let path = Path::new(&scene.output.dir).join(format!("{}_ranks_{t}s.png", scene.name));
+            let path = out_dir.join(format!("{}_ranks_{t}s.png", scene.stem));
             sim.rank_picture(&path, root).map_err(SimError::Io)?;
         }
     }
     progress.finish();
     let loop_wall = loop_start.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
-    let summary = sim.summary(wall, loop_wall, &records);
+    let mut summary = sim.summary(wall, loop_wall, &records);
+    summary.output_bytes_expected = output_bytes;
     let trace = match &opts.trace {
         Some(path) if root => {
             let grid = &sim.dom.decomp.grid;

@@ -131,6 +131,13 @@ pub struct RunSummary {
     pub comm_wait_max_s: f64,
     pub comm_wait_mean_s: f64,
     pub metrics: Metrics,
+    /// The steps the scene asked for (end_time / dt), figured before the run.
+    pub expected_steps: u64,
+    /// The bytes the run was expected to write (time series, and VTU frames when on),
+    /// figured before the run (`config::scene::Estimate::output_bytes`).
+    pub output_bytes_expected: f64,
+    /// The scene's warnings (`Scene::warnings`) and the run's own.
+    pub warnings: Vec<String>,
 }
 
 pub const MODELLED_NOTE: &str =
@@ -331,6 +338,9 @@ impl<T: Transport> Simulation<'_, T> {
             comm_wait_max_s,
             comm_wait_mean_s,
             metrics,
+            expected_steps: scene.resources.estimate.steps,
+            output_bytes_expected: scene.resources.estimate.output_bytes(scene.output.vtu),
+            warnings: scene.warnings.clone(),
         }
     }
 }

@@ -2,6 +2,7 @@
 //! scheme, with the paper's defaults.
 
 use super::check::Check;
+use super::limits::{figure_text, grid_cells, within, Limits};
 use super::raw::RawBalance;
 use crate::balance::{Scheme, SchemeKind, WeightModel, Weights};
 use crate::config::ConfigError;
@@ -47,7 +48,15 @@ impl Choice for PartitionerName {
     }
 }
 
-pub(super) fn resolve(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Balance, ConfigError> {
+/// `[balance]` of a scene whose particles are `phys` and at most `particles` many; the
+/// background grid's cells (returned with it) within `limits.grid_cells`.
+pub(super) fn resolve(
+    c: &Check,
+    raw: &RawBalance,
+    phys: &Physics,
+    limits: &Limits,
+    particles: u64,
+) -> Result<(Balance, f64), ConfigError> {
     let ranks = raw.ranks.unwrap_or(1);
     if ranks < 1 {
         return Err(c.err("balance.ranks", format!("= {ranks}: must be at least 1")));
@@ -76,6 +85,23 @@ pub(super) fn resolve(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Bal
             v
         }
     };
+    let ext = phys.bounds.1 - phys.bounds.0;
+    let cells_f = grid_cells([ext.x, ext.y, ext.z], cell_size);
+    within(
+        c,
+        if raw.cell_size.is_some() {
+            "balance.cell_size"
+        } else {
+            "domain"
+        },
+        cells_f,
+        limits.grid_cells,
+        "grid_cells",
+        &format!(
+            "the background grid of {cell_size:e} m cells over the domain {:?} m would have",
+            [ext.x, ext.y, ext.z]
+        ),
+    )?;
     let cells = CellGrid::new(phys.bounds.0, phys.bounds.1, cell_size).n_cells();
     if ranks > cells {
         return Err(c.err(
@@ -94,13 +120,40 @@ pub(super) fn resolve(c: &Check, raw: &RawBalance, phys: &Physics) -> Result<Bal
             "alpha and beta are both 0: every cell would weigh nothing",
         ));
     }
-    Ok(Balance {
-        ranks,
-        partitioner: partitioner.name().to_string(),
-        cell_size,
-        weights: Weights { model, alpha, beta },
-        scheme: scheme(c, raw)?,
-    })
+    // The largest total weight the grid can carry (every particle in one cell, or spread:
+    // alpha n (or alpha n^2) plus beta per cell) must stay finite, or the loads and the
+    // imbalance become inf and NaN.
+    let n = particles as f64;
+    let particle_part = match model {
+        WeightModel::Quadratic => alpha * n * n,
+        _ => alpha * n,
+    };
+    let total = particle_part + beta * cells_f;
+    if !(total.is_finite() && total < 1e300) {
+        let key = if particle_part.is_finite() && particle_part < 1e300 {
+            "balance.beta"
+        } else {
+            "balance.alpha"
+        };
+        return Err(c.err(
+            key,
+            format!(
+                "alpha = {alpha:e}, beta = {beta:e}: the weights of {n} particles in {} cells ({} model) would overflow (total {total:e}); only the ratio alpha/beta matters, so scale both down",
+                figure_text(cells_f),
+                model.name()
+            ),
+        ));
+    }
+    Ok((
+        Balance {
+            ranks,
+            partitioner: partitioner.name().to_string(),
+            cell_size,
+            weights: Weights { model, alpha, beta },
+            scheme: scheme(c, raw)?,
+        },
+        cells_f,
+    ))
 }
 
 /// `balance.scheme` (default none) with the times it needs. Keys a scheme does not use are

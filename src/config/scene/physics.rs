@@ -4,11 +4,13 @@
 //! `dem::stability`; here a violation becomes an error naming the key that set the step.
 
 use super::check::Check;
+use super::limits::within;
 use super::raw::{RawContact, RawNeighbour, RawSafety, RawScene};
 use crate::config::ConfigError;
 use crate::dem::material::{Material, PairTable, RollingLaw, TangentialModel};
 use crate::dem::stability::StepLimits;
 use crate::dem::V3;
+use crate::util::steps_in;
 use std::collections::BTreeMap;
 
 /// How a scene sets its time step.
@@ -31,7 +33,11 @@ pub(super) fn step_request(c: &Check, raw: &RawScene) -> Result<StepRequest, Con
             c.positive("dt", dt)?;
             Ok(StepRequest::Seconds(dt))
         }
-        (_, Some(f)) => {
+        (dt, Some(f)) => {
+            // `dt` is ignored beside `dt_rayleigh`, but a nonsense value is still a mistake.
+            if let Some(dt) = dt {
+                c.positive("dt", dt)?;
+            }
             c.positive("dt_rayleigh", f)?;
             Ok(StepRequest::RayleighFraction(f))
         }
@@ -56,6 +62,45 @@ pub(super) fn time_step(
         }
     }
     Ok(dt)
+}
+
+/// The steps of the run: `end_time` at `dt`, at least one, within `limits.steps`. The key
+/// named is `end_time`, or the key that set the step when the step is what is absurd (a
+/// thousandth of the safe step or less).
+pub(super) fn steps(
+    c: &Check,
+    request: StepRequest,
+    end_time: f64,
+    dt: f64,
+    limits: &StepLimits,
+    cap: u64,
+) -> Result<u64, ConfigError> {
+    if end_time < dt * (1.0 - 1e-6) {
+        return Err(c.err(
+            "end_time",
+            format!(
+                "= {end_time}: shorter than one step (dt = {dt:e} s); the run would do nothing"
+            ),
+        ));
+    }
+    let step_key = match request {
+        StepRequest::RayleighFraction(_) => "dt_rayleigh",
+        StepRequest::Seconds(_) => "dt",
+    };
+    let key = if dt < 1e-3 * limits.safe_dt() {
+        step_key
+    } else {
+        "end_time"
+    };
+    within(
+        c,
+        key,
+        end_time / dt,
+        cap,
+        "steps",
+        &format!("end_time = {end_time} s at dt = {dt:e} s is"),
+    )?;
+    Ok(steps_in(end_time, dt))
 }
 
 /// `gravity` (default 9.81 m/s^2 down z) and the `[domain]` box.

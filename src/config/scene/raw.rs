@@ -31,8 +31,10 @@ pub struct RawScene {
     pub materials: BTreeMap<String, RawMaterial>,
     #[serde(default)]
     pub contact: RawContact,
+    /// Each entry read on its own (`RawWall`, by `walls::resolve`), so that an error inside
+    /// an entry's `rotate` names its whole path (serde loses it inside a tagged enum).
     #[serde(default)]
-    pub walls: Vec<RawWall>,
+    pub walls: Vec<toml::Value>,
     #[serde(default)]
     pub insertion: Vec<RawInsertion>,
     #[serde(default)]
@@ -43,6 +45,20 @@ pub struct RawScene {
     pub safety: RawSafety,
     #[serde(default)]
     pub balance: RawBalance,
+    #[serde(default)]
+    pub limits: RawLimits,
+}
+
+/// `[limits]`: raises (or lowers) what a scene may ask for (`limits::Limits`, its defaults).
+#[derive(Deserialize, Debug, Clone, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawLimits {
+    pub particles: Option<f64>,
+    pub materials: Option<f64>,
+    pub grid_cells: Option<f64>,
+    pub steps: Option<f64>,
+    pub samples: Option<f64>,
+    pub output_bytes: Option<f64>,
 }
 
 #[derive(Deserialize, Debug, Clone)]

@@ -4,7 +4,7 @@
 
 use super::check::Check;
 use super::raw::{RawRotation, RawWall};
-use crate::config::ConfigError;
+use crate::config::{from_value_at, ConfigError};
 use crate::dem::walls::{box_planes, capped_cylinder, vblender, Motion, Rectangle, Shape, Wall};
 use std::collections::BTreeMap;
 
@@ -12,14 +12,17 @@ use std::collections::BTreeMap;
 /// and the walls of a many-part entry `<name>.<part>`.
 pub(super) fn resolve(
     c: &Check,
-    raw: &[RawWall],
+    raw: &[toml::Value],
     index: &BTreeMap<String, u16>,
 ) -> Result<Vec<Wall>, ConfigError> {
     let mut walls = Vec::new();
-    for (n, w) in raw.iter().enumerate() {
+    for (n, entry) in raw.iter().enumerate() {
         let key = format!("walls[{n}]");
+        let (w, own_rotate) = read_entry(c, &key, entry)?;
+        let w = &w;
         let (kind, parts) = shapes(c, &key, w)?;
         let (name, material, rotate, active) = w.common();
+        let rotate = own_rotate.as_ref().or(rotate);
         let material = c.material(&format!("{key}.material"), material, index)?;
         let motion = wall_motion(c, &key, rotate)?;
         let active = wall_active(c, &key, active)?;
@@ -41,6 +44,62 @@ pub(super) fn resolve(
         return Err(c.err("walls", "too many walls"));
     }
     Ok(walls)
+}
+
+/// A box wall must lie inside the removal box (the domain grown by `margin`, one neighbour
+/// cutoff): particles are removed when they leave it, so a box reaching beyond it would never
+/// be met there.
+pub(super) fn inside_removal_box(
+    c: &Check,
+    raw: &[toml::Value],
+    bounds: (crate::dem::V3, crate::dem::V3),
+    margin: f64,
+) -> Result<(), ConfigError> {
+    let (lo, hi) = bounds;
+    let tol = margin * (1.0 + 1e-9);
+    for (n, entry) in raw.iter().enumerate() {
+        let Ok(RawWall::Box { min, max, .. }) = from_value_at::<RawWall>(c.file, "", entry.clone())
+        else {
+            continue;
+        };
+        if (0..3).any(|k| min[k] < lo[k] - tol || max[k] > hi[k] + tol) {
+            return Err(c.err(
+                format!("walls[{n}]"),
+                format!(
+                    "the box {min:?}..{max:?} reaches outside the domain {:?}..{:?} by more than \
+                     one neighbour cutoff ({margin:e} m): particles are removed there, so they \
+                     would never meet it; make the domain at least as large as the box",
+                    lo.as_slice(),
+                    hi.as_slice()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Wall entry `key` as its raw type, its `rotate` table read on its own so that an error in
+/// it names `walls[n].rotate.KEY` (inside a tagged enum serde cannot tell the path). A box
+/// keeps its `rotate`, refused there as a key a box does not have.
+fn read_entry(
+    c: &Check,
+    key: &str,
+    entry: &toml::Value,
+) -> Result<(RawWall, Option<RawRotation>), ConfigError> {
+    let mut entry = entry.clone();
+    let mut rotate = None;
+    if let toml::Value::Table(t) = &mut entry {
+        if t.get("type").and_then(|v| v.as_str()) != Some("box") {
+            if let Some(r) = t.remove("rotate") {
+                rotate = Some(from_value_at::<RawRotation>(
+                    c.file,
+                    &format!("{key}.rotate"),
+                    r,
+                )?);
+            }
+        }
+    }
+    Ok((from_value_at(c.file, key, entry)?, rotate))
 }
 
 /// The type that names an unnamed entry, and the entry's shapes, each with the part name it
@@ -200,7 +259,11 @@ fn wall_motion(c: &Check, key: &str, rotate: Option<&RawRotation>) -> Result<Mot
         }
     };
     if !omega.is_finite() {
-        return Err(c.err(format!("{key}.rotate"), "the rotation speed must be finite"));
+        let which = if r.omega.is_some() { "omega" } else { "rpm" };
+        return Err(c.err(
+            format!("{key}.rotate.{which}"),
+            format!("= {omega}: the rotation speed must be finite"),
+        ));
     }
     let start = r.start.unwrap_or(0.0);
     c.non_negative(&format!("{key}.rotate.start"), start)?;
