@@ -161,7 +161,8 @@ fn experiment_error(text: &str, sets: &[&str]) -> dembal::config::ConfigError {
 #[test]
 fn four_billion_repeats_are_refused_before_expansion() {
     let e = experiment_error(
-        &format!("{HEAD}repeats = 4000000000\n[[matrix]]\n[matrix.axes]\nseed = [1]\n"),
+        // Top-level keys before HEAD's [scenes] table.
+        &format!("repeats = 4000000000\n{HEAD}[[matrix]]\n[matrix.axes]\nseed = [1]\n"),
         &[],
     );
     assert_eq!(e.key, "repeats", "{e}");

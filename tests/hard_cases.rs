@@ -189,12 +189,10 @@ fn time_step_just_over_the_limit_is_refused_with_the_numbers() {
 }
 
 #[test]
-fn far_over_the_rayleigh_limit_a_settling_column_is_caught_or_loses_energy() {
+fn far_over_the_rayleigh_limit_a_settling_column_is_caught() {
     // Eight spheres dropped in a stack onto a floor with dt = 3 T_R (the existing physics test
-    // forces a two-sphere impact; this one has gravity, a wall and multi-contact stacks). Every
-    // step either fails cleanly (NumericalError) or leaves a finite state; a run that
-    // completes must not have created energy: KE + m g z may only fall (the elastic energy it
-    // leaves out is >= 0), up to 1e-9 relative rounding.
+    // forces a two-sphere impact; this one has gravity, a wall and multi-contact stacks): the
+    // step check must stop it cleanly (NumericalError with step and particles).
     let mut scene = header(
         1e-6,
         1.0,
@@ -221,18 +219,17 @@ fn far_over_the_rayleigh_limit_a_settling_column_is_caught_or_loses_energy() {
                 .sum::<f64>()
     };
     let e0 = energy(&sys);
-    match step_checked(&mut sys, 4000, "silent NaN") {
-        Some(e) => {
-            println!("dt = 3 T_R column: detected: {e}");
-            assert!(!e.particles.is_empty(), "{e}");
-            assert!(e.to_string().contains("at step"), "{e}");
-        }
-        None => {
-            let e1 = energy(&sys);
-            println!("dt = 3 T_R column: completed, E_end / E_0 = {:.6}", e1 / e0);
-            assert!(e1 <= e0 * (1.0 + 1e-9), "energy created: {e1} > {e0}");
-        }
-    }
+    // Forced: the step check must catch the blow-up (runaway speed at step 82 when written);
+    // a column that completes is the detector failing, so energy is checked on the way only.
+    let e = step_checked(&mut sys, 4000, "silent NaN").unwrap_or_else(|| {
+        panic!(
+            "dt = 3 T_R: 4000 steps undetected, E_end / E_0 = {:.6}",
+            energy(&sys) / e0
+        )
+    });
+    println!("dt = 3 T_R column: detected: {e}");
+    assert!(!e.particles.is_empty(), "{e}");
+    assert!(e.to_string().contains("at step"), "{e}");
 }
 
 /// Steel: stiff enough that a 100 m/s impact stays a Hertz contact (peak overlap ~4 % of d).
@@ -557,9 +554,8 @@ fn coincident_particles_are_refused_in_a_scene_and_stay_finite_in_the_engine() {
     ] {
         assert!(err.contains(part), "missing {part:?}: {err}");
     }
-    // Forced into the engine: the pair has no normal; forces.rs uses +z. Either a clean
-    // NumericalError (the 2 r overlap's force throws them apart far over max_speed) or a
-    // finite state, at every step.
+    // Forced into the engine: the pair has no normal; forces.rs uses +z. The 2 r overlap's
+    // force throws them apart far over max_speed: a clean NumericalError, the state finite.
     let ok = text.replacen("[0.001, 0.002, 0.003]", "[0.001, 0.002, -0.003]", 1);
     let sc = parse(&ok, &[]);
     let mut sys = DemSystem::new(sc.phys.clone());
@@ -585,20 +581,15 @@ fn coincident_particles_are_refused_in_a_scene_and_stay_finite_in_the_engine() {
         "not pushed apart: {:?}",
         p.vel
     );
-    match caught {
-        Some(e) => {
-            println!("coincident particles: {e}");
-            assert!(
-                !matches!(e.kind, TroubleKind::NotFinite),
-                "the state went NaN instead of being caught earlier: {e}"
-            );
-            assert!(e.particles.contains(&0) || e.particles.contains(&1), "{e}");
-        }
-        None => {
-            // Survived: they must have separated.
-            assert!((p.pos[0] - p.pos[1]).norm() >= 2.0 * R);
-        }
-    }
+    // Forced: the 2 r overlap throws them apart far over max_speed, and the step check must
+    // say so (runaway speed at step 1 when written), before anything goes NaN.
+    let e = caught.expect("the coincident pair's blow-up must be caught");
+    println!("coincident particles: {e}");
+    assert!(
+        !matches!(e.kind, TroubleKind::NotFinite),
+        "the state went NaN instead of being caught earlier: {e}"
+    );
+    assert!(e.particles.contains(&0) || e.particles.contains(&1), "{e}");
 }
 
 fn stiff_soft(stiff_mat: &str) -> String {

@@ -180,24 +180,22 @@ fn time_step_far_over_the_limit_is_detected_when_forced() {
         sc.phys.dt > sc.limits.rayleigh_s,
         "the case must be over the Rayleigh limit"
     );
-    match run_quiet(&sc) {
-        Err(e) => {
-            let msg = e.to_string();
-            assert!(
-                msg.contains("numerical trouble") && msg.contains("particle ids"),
-                "{msg}"
-            );
-        }
-        Ok(out) => {
-            // If it did not explode, energy must not have been created from nothing.
-            let ke = out.summary.metrics["kinetic_energy_j"];
-            let m = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * 1e-9;
-            assert!(
-                ke <= 1.0001 * m,
-                "energy grew without a report: {ke} J > {m} J"
-            );
-        }
-    }
+    // Forced: the step check must catch it (kinetic energy over its bound at step 6 when
+    // written); a run that completes is the detector failing, whatever its energy.
+    let e = match run_quiet(&sc) {
+        Err(e) => e,
+        Ok(out) => panic!(
+            "dt = 2 T_R ran to the end undetected (kinetic energy {} J)",
+            out.summary.metrics["kinetic_energy_j"]
+        ),
+    };
+    let msg = e.to_string();
+    assert!(
+        msg.contains("numerical trouble") && msg.contains("particle ids"),
+        "{msg}"
+    );
+    // And it was caught before the state went non-finite.
+    assert!(!msg.contains("NaN or infinite"), "{msg}");
 }
 
 #[test]

@@ -62,10 +62,12 @@ pub fn parse_key(key: &str) -> Result<Vec<Segment>, String> {
                     continue;
                 }
                 '[' => {}
-                _ => return Err(format!(
+                _ => {
+                    return Err(format!(
                     "key {key:?}: unexpected {c:?} at character {} (segments are joined by dots)",
                     i + 1
-                )),
+                ))
+                }
             }
         }
         match c {
@@ -105,9 +107,11 @@ pub fn parse_key(key: &str) -> Result<Vec<Segment>, String> {
                     "key {key:?}: empty segment (two dots, or a leading dot)"
                 ))
             }
-            c => return Err(format!(
+            c => {
+                return Err(format!(
                 "key {key:?}: {c:?} cannot be in a bare key (use A-Za-z0-9_- or quote the segment)"
-            )),
+            ))
+            }
         }
     }
 }
