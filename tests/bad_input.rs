@@ -95,6 +95,8 @@ refused! {
     vtu_frames_past_the_output_limit_are_refused:
         base(), ["end_time=1.0", "output.vtu=true", "output.every=1e-4", "limits.output_bytes=1e6"]
         => "output.vtu_every", ["VTU frames", "limits.output_bytes"];
+    a_skin_larger_than_the_domain_is_refused:
+        base(), ["neighbour.skin=1e8"] => "neighbour.skin", ["largest extent"];
     a_limit_must_be_a_number_of_at_least_one:
         base(), ["limits.steps=0"] => "limits.steps", [">= 1"];
     an_unknown_limit_is_named:

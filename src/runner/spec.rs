@@ -499,7 +499,7 @@ fn resolve(path: &Path, file: &str, raw: RawExperiment) -> Result<Experiment, Co
     }
     let max_runs = match raw.limits.runs {
         None => DEFAULT_MAX_RUNS,
-        Some(v) if v.is_finite() && v >= 1.0 && v < 1.8e19 => v.round() as u64,
+        Some(v) if (1.0..1.8e19).contains(&v) => v.round() as u64,
         Some(v) => {
             return Err(err(
                 file,

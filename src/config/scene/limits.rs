@@ -138,7 +138,7 @@ pub(super) fn resolve(c: &Check, raw: &RawLimits) -> Result<Limits, ConfigError>
     let one = |key: &str, v: Option<f64>, default: u64| -> Result<u64, ConfigError> {
         match v {
             None => Ok(default),
-            Some(v) if v.is_finite() && v >= 1.0 && v < 1.8e19 => Ok(v.round() as u64),
+            Some(v) if (1.0..1.8e19).contains(&v) => Ok(v.round() as u64),
             Some(v) => Err(c.err(
                 format!("limits.{key}"),
                 format!("= {v}: must be a finite number >= 1"),

@@ -126,8 +126,8 @@ fn resolve(file: &str, raw: RawScene, doc: toml::Value) -> Result<Scene, ConfigE
     let n_particles = particle_count(&c, &particles, &insertion, caps.particles)?;
 
     let (r_min, r_max) = radius_bounds(&particles, &insertion);
-    let skin = physics::skin(&c, &raw.neighbour, r_max)?;
     let ext = bounds.1 - bounds.0;
+    let skin = physics::skin(&c, &raw.neighbour, r_max, ext.max())?;
     let cutoff = 2.0 * r_max + skin;
     insertion::inside_removal_box(&c, &particles, bounds, cutoff)?;
     walls::inside_removal_box(&c, &raw.walls, bounds, cutoff)?;

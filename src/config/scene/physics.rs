@@ -147,10 +147,26 @@ pub(super) fn contact(
     .with_tangential(tangential))
 }
 
-/// `neighbour.skin`: the Verlet skin, default 0.2 of the largest diameter.
-pub(super) fn skin(c: &Check, raw: &RawNeighbour, r_max: f64) -> Result<f64, ConfigError> {
+/// `neighbour.skin`: the Verlet skin, default 0.2 of the largest diameter; at most the
+/// domain's largest extent `extent` (a larger skin makes every particle every other's
+/// neighbour: the fuzz test found a 1e8 m skin taking 30 s a step).
+pub(super) fn skin(
+    c: &Check,
+    raw: &RawNeighbour,
+    r_max: f64,
+    extent: f64,
+) -> Result<f64, ConfigError> {
     let skin = raw.skin.unwrap_or(0.4 * r_max);
     c.positive("neighbour.skin", skin)?;
+    if skin > extent {
+        return Err(c.err(
+            "neighbour.skin",
+            format!(
+                "= {skin}: larger than the domain's largest extent {extent} m (every particle \
+                 would be every other's neighbour); the skin is a fraction of a diameter"
+            ),
+        ));
+    }
     Ok(skin)
 }
 
