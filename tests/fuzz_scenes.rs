@@ -100,7 +100,7 @@ fn set_key(path: &[Step], rng: &mut Rng) -> String {
                 }
             }
             Step::Index(i) => {
-                if rng.next_u64() % 2 == 0 {
+                if rng.next_u64().is_multiple_of(2) {
                     s.push_str(&format!("[{i}]"));
                 } else {
                     s.push_str(&format!(".{i}"));
@@ -155,7 +155,7 @@ fn odd_value(rng: &mut Rng, old: &toml::Value) -> toml::Value {
         2 => V::String(
             pick(rng, &["", "x", "../../x", "none", "dynamic", "glass", "\n"]).to_string(),
         ),
-        3 => V::Boolean(rng.next_u64() % 2 == 0),
+        3 => V::Boolean(rng.next_u64().is_multiple_of(2)),
         4 => V::Array(vec![]),
         5 => V::Array(vec![old.clone(), old.clone()]),
         6 => V::Table(toml::Table::from_iter([("v".to_string(), old.clone())])),
@@ -278,7 +278,7 @@ fn mutate(
             // Rename a key (a typo, or another key's name).
             if let (Some(toml::Value::Table(t)), Step::Key(k)) = (get_mut(doc, parent), &last[0]) {
                 if let Some(v) = t.remove(k) {
-                    let new = if rng.next_u64() % 2 == 0 {
+                    let new = if rng.next_u64().is_multiple_of(2) {
                         format!("{k}x")
                     } else {
                         pick(rng, KEYS).to_string()
