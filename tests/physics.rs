@@ -11,16 +11,43 @@ use crate::scenes::{insertion, run_quiet, Material, SceneToml, Table};
 
 #[test]
 fn verification_suite_passes() {
-    let rows = dembal::validate::run_all();
-    let table = dembal::validate::table(&rows);
-    println!("{table}");
-    assert!(rows.len() >= 20, "suite lost cases:\n{table}");
-    let failed: Vec<_> = rows
+    // Through `dembal validate --json`, so its exit code is tested with the same run: 0 when
+    // every row passes, 1 with the count of failures on stderr otherwise.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dembal"))
+        .args(["validate", "--json"])
+        .output()
+        .unwrap();
+    let rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    let failed: Vec<String> = rows
         .iter()
-        .filter(|r| !r.pass)
-        .map(|r| r.case.clone())
+        .filter(|r| r["pass"] != true)
+        .map(|r| {
+            format!(
+                "{}: measured {} expected {}",
+                r["case"], r["measured"], r["expected"]
+            )
+        })
         .collect();
-    assert!(failed.is_empty(), "failed: {failed:?}\n{table}");
+    println!("{} rows, {} failed", rows.len(), failed.len());
+    assert!(rows.len() >= 20, "suite lost cases: {} rows", rows.len());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(if failed.is_empty() { 0 } else { 1 }),
+        "exit code against {} failed rows: {stderr}",
+        failed.len()
+    );
+    if !failed.is_empty() {
+        assert!(
+            stderr.contains(&format!(
+                "{} of {} verification cases failed",
+                failed.len(),
+                rows.len()
+            )),
+            "{stderr}"
+        );
+    }
+    assert!(failed.is_empty(), "failed: {failed:?}");
 }
 
 /// A small, contact-rich scene: 600 spheres dropped into a box, with rolling resistance.
@@ -153,24 +180,22 @@ fn time_step_far_over_the_limit_is_detected_when_forced() {
         sc.phys.dt > sc.limits.rayleigh_s,
         "the case must be over the Rayleigh limit"
     );
-    match run_quiet(&sc) {
-        Err(e) => {
-            let msg = e.to_string();
-            assert!(
-                msg.contains("numerical trouble") && msg.contains("particle ids"),
-                "{msg}"
-            );
-        }
-        Ok(out) => {
-            // If it did not explode, energy must not have been created from nothing.
-            let ke = out.summary.metrics["kinetic_energy_j"];
-            let m = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * 1e-9;
-            assert!(
-                ke <= 1.0001 * m,
-                "energy grew without a report: {ke} J > {m} J"
-            );
-        }
-    }
+    // Forced: the step check must catch it (kinetic energy over its bound at step 6 when
+    // written); a run that completes is the detector failing, whatever its energy.
+    let e = match run_quiet(&sc) {
+        Err(e) => e,
+        Ok(out) => panic!(
+            "dt = 2 T_R ran to the end undetected (kinetic energy {} J)",
+            out.summary.metrics["kinetic_energy_j"]
+        ),
+    };
+    let msg = e.to_string();
+    assert!(
+        msg.contains("numerical trouble") && msg.contains("particle ids"),
+        "{msg}"
+    );
+    // And it was caught before the state went non-finite.
+    assert!(!msg.contains("NaN or infinite"), "{msg}");
 }
 
 #[test]

@@ -17,6 +17,38 @@ use crate::util::steps_in;
 use std::path::Path;
 use std::time::Instant;
 
+/// The `--picture-at` times, sorted: each finite, at or after 0 and at most the end time (a
+/// picture that would never be drawn is an error, not silence).
+fn picture_times(times: &[f64], end_time: f64, dt: f64) -> Result<Vec<f64>, SimError> {
+    for &t in times {
+        if !t.is_finite() || t < 0.0 || t > end_time + 0.5 * dt {
+            return Err(SimError::Setup(format!(
+                "--picture-at {t}: must be a finite time in [0, end_time = {end_time}] s"
+            )));
+        }
+    }
+    let mut t = times.to_vec();
+    t.sort_by(f64::total_cmp);
+    Ok(t)
+}
+
+/// Creates `output.dir`; an error names the folder (an existing file there is the usual one).
+fn output_dir(scene: &Scene) -> Result<(), SimError> {
+    let dir = Path::new(&scene.output.dir);
+    if dir.exists() && !dir.is_dir() {
+        return Err(SimError::Setup(format!(
+            "{}: key `output.dir` = {:?}: is an existing file, not a folder",
+            scene.file, scene.output.dir
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| {
+        SimError::Setup(format!(
+            "{}: key `output.dir` = {:?}: cannot create the folder: {e}",
+            scene.file, scene.output.dir
+        ))
+    })
+}
+
 /// Runs a scene on `balance.ranks` virtual ranks (one rank: one subdomain, no ghosts), on
 /// `opts.threads` threads (default: `default_threads(1)`).
 pub fn run(scene: &Scene, opts: &SimOptions) -> Result<SimOutcome, SimError> {
@@ -60,8 +92,37 @@ pub fn run_with<T: Transport>(
     let sample_every = steps_in(scene.output.every, dt).max(1);
     let vtu_on = opts.vtu.unwrap_or(scene.output.vtu);
     let vtu_every = steps_in(scene.output.vtu_every, dt).max(1);
+    // `--vtu` can turn frames on after the scene was checked: the output is checked again.
+    if let Some(msg) = scene.resources.output_refusal(vtu_on) {
+        return Err(SimError::Setup(format!("{}: {msg}", scene.file)));
+    }
+    let mut pictures = picture_times(&opts.rank_pictures, scene.end_time, dt)?;
+    let out_dir = Path::new(&scene.output.dir);
+    if (vtu_on || !pictures.is_empty()) && root {
+        output_dir(scene)?;
+    }
+    let output_bytes = scene.resources.estimate.output_bytes(vtu_on);
+    if root && !opts.quiet {
+        eprintln!(
+            "{}: {total} steps of {dt:e} s, {} particles at most; expected output {}{}",
+            scene.name,
+            scene.resources.estimate.particles,
+            crate::config::scene::limits::bytes_text(output_bytes),
+            if vtu_on {
+                format!(
+                    " ({} VTU frames in {})",
+                    scene.resources.estimate.frames, scene.output.dir
+                )
+            } else {
+                String::new()
+            }
+        );
+        for w in &scene.warnings {
+            eprintln!("warning: {}: {w}", scene.file);
+        }
+    }
     let mut vtu = if vtu_on && root {
-        Some(VtuSeries::new(Path::new(&scene.output.dir), &scene.name).map_err(SimError::Io)?)
+        Some(VtuSeries::new(out_dir, &scene.stem).map_err(SimError::Io)?)
     } else {
         None
     };
@@ -70,11 +131,9 @@ pub fn run_with<T: Transport>(
     let mut grid_series = vtu
         .as_ref()
         .filter(|_| grid_on)
-        .map(|_| GridSeries::new(Path::new(&scene.output.dir), &scene.name));
+        .map(|_| GridSeries::new(out_dir, &scene.stem));
     let mut progress = Steps::new(&scene.name, total, opts.quiet || !root);
     let mut records = Vec::new();
-    let mut pictures = opts.rank_pictures.clone();
-    pictures.sort_by(f64::total_cmp);
     // Pictures of times before a restart were drawn by the interrupted run.
     pictures.retain(|&t| sim.dom.time < t - 0.5 * dt);
     let ck_dir = opts
@@ -92,7 +151,7 @@ pub fn run_with<T: Transport>(
         records = ck.body.records;
         saved_trace = ck.body.trace;
         if path.parent() == Some(ck_dir.as_path())
-            && path == checkpoint::path_for(&ck_dir, &scene.name, ck.header.step)
+            && path == checkpoint::path_for(&ck_dir, &scene.stem, ck.header.step)
         {
             kept.push(path.clone());
         }
@@ -175,7 +234,7 @@ pub fn run_with<T: Transport>(
             .is_some_and(|&t| sim.dom.time >= t - 0.5 * dt)
         {
             let t = pictures.remove(0);
-            let path = Path::new(&scene.output.dir).join(format!("{}_ranks_{t}s.png", scene.name));
+            let path = out_dir.join(format!("{}_ranks_{t}s.png", scene.stem));
             sim.rank_picture(&path, root).map_err(SimError::Io)?;
         }
         // SIGUSR1: under MPI every process must agree, so it is reduced, and only at
@@ -189,7 +248,7 @@ pub fn run_with<T: Transport>(
             crate::util::signal::checkpoint_requested()
         };
         if stop || (ck_every > 0 && step % ck_every == 0 && step < total) {
-            let path = checkpoint::path_for(&ck_dir, &scene.name, step);
+            let path = checkpoint::path_for(&ck_dir, &scene.stem, step);
             let t0 = Instant::now();
             let trace = (trace_every > 0).then(|| TraceState {
                 every: trace_every,
@@ -229,6 +288,7 @@ pub fn run_with<T: Transport>(
     let mut summary = sim.summary(wall, loop_wall, &records);
     summary.checkpoints = kept.iter().map(|p| p.display().to_string()).collect();
     summary.restarted_from_step = restarted_at;
+    summary.output_bytes_expected = output_bytes;
     let trace = match &opts.trace {
         Some(path) if root => {
             let grid = &sim.dom.decomp.grid;
