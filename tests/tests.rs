@@ -18,6 +18,7 @@ mod restart;
 mod runner;
 mod scene_errors;
 mod scenes;
+mod schema;
 mod slurm;
 mod small_presets;
 mod walls;

@@ -579,6 +579,18 @@ fn write_run(
     if let Some(m) = summary.as_object_mut() {
         // Removed once the parts are written (see `run_one`).
         m.remove("checkpoints");
+        // One text cell: a list column would take its type from its first value (an empty
+        // list is no type at all), and runs with and without warnings must merge.
+        if let Some(serde_json::Value::Array(w)) = m.remove("warnings") {
+            let text: Vec<String> = w
+                .iter()
+                .map(|x| x.as_str().map_or_else(|| x.to_string(), str::to_string))
+                .collect();
+            m.insert(
+                "warnings".into(),
+                serde_json::Value::String(text.join("; ")),
+            );
+        }
     }
     run.push_json(&summary);
     run.push("run_wall_s", Cell::Float(run_wall_s));
