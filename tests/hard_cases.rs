@@ -438,11 +438,13 @@ fn lattice_on_cell_boundaries(shift: V3) -> (String, f64) {
     let mut scene = header(1e-6, 4e-3, 0.0, [0.0; 3], [l; 3])
         .table(Table::new("[neighbour]").key("skin", skin))
         .material("m", Material::new(2500.0, 1e8, 0.8, 0.3));
-    // Walls 2 R outside the domain (moved with the shift) keep every sphere inside the removal
-    // box (bounds + one cutoff), while the spheres on the domain faces stay free.
+    // Walls 1.5 R outside the lattice (moved with the shift) keep every sphere inside the
+    // removal box (bounds + one cutoff, 2.5 R) while the spheres on the domain faces stay free;
+    // the shifted copy's far walls stay within that cutoff too (0.37 cell + 1.5 R = 2.43 R),
+    // as a scene must (a wall beyond the removal box is refused).
     let (lo, hi) = (
-        V3::repeat(-2.0 * R) + shift,
-        V3::repeat(l + 2.0 * R) + shift,
+        V3::repeat(-1.5 * R) + shift,
+        V3::repeat(l + 1.5 * R) + shift,
     );
     scene = scene.box_walls_between(lo.into(), hi.into(), "m");
     let mut k = 0u64;

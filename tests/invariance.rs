@@ -80,8 +80,9 @@ fn counters(w: &dembal::domain::RankWork) -> [u64; 14] {
     ]
 }
 
-/// A balancing event without its clocks: everything that must not depend on threads.
-fn counted_event(e: &LbEvent) -> String {
+/// A balancing event without its clocks: everything that must not depend on threads (nor on
+/// a restart).
+pub(crate) fn counted_event(e: &LbEvent) -> String {
     format!(
         "{} {} {} {:?} {:?} {:?} {} {} {} {} {} {:?}",
         e.step,

@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::invariance::counted_event;
 use crate::scenes::{balance_sets, insertion, Material, SceneToml, Table};
 use crate::small_presets::{preset, shrink};
 
@@ -59,29 +60,11 @@ struct End {
     counted_bits: u64,
 }
 
-fn event_key(e: &LbEvent) -> String {
-    format!(
-        "{} {:?} {} {:?} {:?} {:?} {} {} {} {} {} {:?}",
-        e.step,
-        e.time,
-        e.reason,
-        e.imbalance_before,
-        e.imbalance_after,
-        e.spread_before,
-        e.migrated_particles,
-        e.moved_cells,
-        e.rebuilt_particles,
-        e.migrants_max,
-        e.rebuilt_max,
-        e.counted_s
-    )
-}
-
 fn end_of(sim: &mut Simulation) -> End {
     sim.ledger.close_window();
     End {
         digest: sim.digest(),
-        events: sim.lb_events.iter().map(event_key).collect(),
+        events: sim.lb_events.iter().map(counted_event).collect(),
         rebuilds: sim.dom.rebuilds,
         counted_bits: sim.ledger.counted_s().to_bits(),
     }
@@ -366,7 +349,7 @@ fn the_driver_keeps_two_checkpoints_and_a_restart_continues_its_series_and_trace
     );
     let keys = |v: &[StepRecord]| v.iter().map(record_key).collect::<Vec<_>>();
     assert_eq!(keys(&again.steps), keys(&full.steps));
-    let ev = |v: &[LbEvent]| v.iter().map(event_key).collect::<Vec<_>>();
+    let ev = |v: &[LbEvent]| v.iter().map(counted_event).collect::<Vec<_>>();
     assert_eq!(ev(&again.lb_events), ev(&full.lb_events));
     // The trace of the restarted run is the uninterrupted run's, byte for byte.
     assert_eq!(
