@@ -34,7 +34,7 @@ const SPIN: Duration = Duration::from_micros(100);
 /// A phase as the helpers see it: the caller's closure, its lifetime erased. Valid while the
 /// board holds it (see `Board`).
 #[derive(Clone, Copy)]
-struct TaskPtr(*const (dyn Fn() + Sync + 'static));
+struct TaskPtr(*const (dyn Fn(usize) + Sync + 'static));
 
 // SAFETY: the closure behind the pointer is `Sync`, and it is only called while the caller
 // that owns it waits for every helper that took it (`Crew::each`).
@@ -64,15 +64,28 @@ struct Board {
     panicked: AtomicBool,
 }
 
-/// The calling thread and its helpers; ranks are handed out one at a time, heaviest first
-/// (by the last step's seconds), so a heavy rank starts early instead of finishing last.
+/// The calling thread and its helpers. Every rank has a home thread that runs it first in
+/// each phase, heaviest of its list first, so that a rank's arrays stay in one core's caches
+/// from phase to phase; a thread whose list is done takes the lightest rank left on another
+/// list, so a thread the system has not scheduled delays nothing.
+///
+/// Why homes and not one shared queue: with one queue the drum's ranks (a few hundred
+/// kilobytes each) changed core from phase to phase and their work took up to a third more
+/// CPU on two threads than on one; the caches, not the hand-over, were the cost.
 pub(super) struct Crew {
     threads: usize,
     board: Arc<Board>,
     helpers: Vec<std::thread::JoinHandle<()>>,
-    /// Rank indices, heaviest first at the last `reorder`.
-    order: Vec<usize>,
+    /// The home thread of each rank (index into `lists`).
+    home: Vec<usize>,
+    /// Each thread's ranks, heaviest first at the last `reorder`.
+    lists: Vec<Vec<usize>>,
 }
+
+/// A move of a rank to another home must shorten the busier thread's share by this fraction:
+/// the costs are one step's clock readings, and a rank moved back and forth would lose its
+/// caches every time.
+const MOVE_GAIN: f64 = 0.05;
 
 impl Crew {
     /// Up to `threads` threads for `ranks` ranks (never more threads than ranks). If the
@@ -96,16 +109,20 @@ impl Crew {
                 let b = Arc::clone(&board);
                 std::thread::Builder::new()
                     .name(format!("dembal-rank-{k}"))
-                    .spawn(move || helper(&b))
+                    .spawn(move || helper(&b, k))
                     .ok()
             })
             .collect();
-        Crew {
-            threads: helpers.len() + 1,
+        let threads = helpers.len() + 1;
+        let mut crew = Crew {
+            threads,
             board,
             helpers,
-            order: (0..ranks).collect(),
-        }
+            home: Vec::new(),
+            lists: Vec::new(),
+        };
+        crew.even_homes(ranks);
+        crew
     }
 
     /// Threads the ranks actually run on.
@@ -113,20 +130,70 @@ impl Crew {
         self.threads
     }
 
-    /// Hands out the ranks heaviest first by `cost` (ties in rank order). Only the wall
-    /// clock depends on the order.
+    /// Homes in contiguous blocks of ranks, the same number on every thread (give or take one).
+    fn even_homes(&mut self, ranks: usize) {
+        self.home = (0..ranks)
+            .map(|k| k * self.threads / ranks.max(1))
+            .collect();
+        self.lists = vec![Vec::new(); self.threads];
+        for (k, &t) in self.home.iter().enumerate() {
+            self.lists[t].push(k);
+        }
+    }
+
+    /// Moves ranks to other homes while a move shortens the busiest thread's share of `cost`
+    /// by at least `MOVE_GAIN`, one rank at a time from the busiest thread to the idlest, the
+    /// rank whose cost is nearest half their gap; then orders each list heaviest first (ties
+    /// in rank order). Only the wall clock depends on the homes and the order.
     pub(super) fn reorder(&mut self, cost: impl Fn(usize) -> f64) {
-        if self.threads > 1 {
-            self.order
-                .sort_by(|&a, &b| cost(b).total_cmp(&cost(a)).then(a.cmp(&b)));
+        if self.threads == 1 {
+            return;
+        }
+        let n = self.home.len();
+        let c: Vec<f64> = (0..n).map(&cost).collect();
+        let mut load = vec![0.0; self.threads];
+        for k in 0..n {
+            load[self.home[k]] += c[k];
+        }
+        for _ in 0..n {
+            let busy = (0..self.threads)
+                .max_by(|&a, &b| load[a].total_cmp(&load[b]))
+                .expect("threads");
+            let idle = (0..self.threads)
+                .min_by(|&a, &b| load[a].total_cmp(&load[b]))
+                .expect("threads");
+            let gap = load[busy] - load[idle];
+            let best = (0..n)
+                .filter(|&k| self.home[k] == busy && c[k] > 0.0 && c[k] < gap)
+                .min_by(|&a, &b| {
+                    (c[a] - gap / 2.0)
+                        .abs()
+                        .total_cmp(&(c[b] - gap / 2.0).abs())
+                });
+            let Some(k) = best else { break };
+            if (load[busy] - c[k]).max(load[idle] + c[k]) > load[busy] * (1.0 - MOVE_GAIN) {
+                break;
+            }
+            load[busy] -= c[k];
+            load[idle] += c[k];
+            self.home[k] = idle;
+        }
+        for l in &mut self.lists {
+            l.clear();
+        }
+        for (k, &t) in self.home.iter().enumerate() {
+            self.lists[t].push(k);
+        }
+        for l in &mut self.lists {
+            l.sort_by(|&a, &b| c[b].total_cmp(&c[a]).then(a.cmp(&b)));
         }
     }
 
     /// Runs `f` on every rank: on the calling thread alone, or on it and the helpers, each
-    /// taking the next rank until none is left. `f` gets the thread's `Lap` on `clock`,
-    /// started when the thread joined the phase.
+    /// running its own ranks and then taking what is left on the others' lists. `f` gets the
+    /// thread's `Lap` on `clock`, started when the thread joined the phase.
     pub(super) fn each<F: Fn(&mut Rank, &mut Lap) + Sync>(
-        &self,
+        &mut self,
         ranks: &mut [Rank],
         clock: fn() -> f64,
         f: F,
@@ -136,44 +203,48 @@ impl Crew {
             ranks.iter_mut().for_each(|r| f(r, &mut lap));
             return;
         }
-        let mut slots: Vec<Option<&mut Rank>> = ranks.iter_mut().map(Some).collect();
-        let ordered: Vec<&mut Rank> = if self.order.len() == slots.len() {
-            self.order
-                .iter()
-                .map(|&k| slots[k].take().expect("the order is a permutation"))
-                .collect()
-        } else {
-            slots.into_iter().flatten().collect()
+        if self.home.len() != ranks.len() {
+            self.even_homes(ranks.len());
+        }
+        // Each slot's lock is taken once, by the thread that claimed the rank, so it never
+        // waits; a rank is claimed from a list's span with one atomic update (a lock on a
+        // whole list stalls every thread when its holder is preempted).
+        let slots: Vec<Mutex<Option<&mut Rank>>> =
+            ranks.iter_mut().map(|r| Mutex::new(Some(r))).collect();
+        let lists = &self.lists;
+        let spans: Vec<Span> = lists.iter().map(|l| Span::new(l.len())).collect();
+        let run = |k: usize, lap: &mut Lap| {
+            let r = slots[k]
+                .lock()
+                .expect("rank slot")
+                .take()
+                .expect("claimed once");
+            f(r, lap);
         };
-        // The next rank is claimed with one atomic add (a lock on the whole queue stalls every
-        // thread when its holder is preempted); each slot's own lock is taken once, by the
-        // thread that claimed it, so it never waits.
-        let queue: Vec<Mutex<Option<&mut Rank>>> =
-            ordered.into_iter().map(|r| Mutex::new(Some(r))).collect();
-        let claimed = AtomicUsize::new(0);
-        let work = || {
+        let work = |t: usize| {
             let mut lap = Lap::start(clock);
-            loop {
-                let k = claimed.fetch_add(1, Ordering::Relaxed);
-                let Some(slot) = queue.get(k) else { break };
-                let r = slot
-                    .lock()
-                    .expect("rank slot")
-                    .take()
-                    .expect("claimed once");
-                f(r, &mut lap);
+            let own = t % lists.len();
+            while let Some(i) = spans[own].front() {
+                run(lists[own][i], &mut lap);
+            }
+            for d in 1..lists.len() {
+                let other = (own + d) % lists.len();
+                while let Some(i) = spans[other].back() {
+                    run(lists[other][i], &mut lap);
+                }
             }
         };
-        let raw: *const (dyn Fn() + Sync + '_) = &work;
+        let raw: *const (dyn Fn(usize) + Sync + '_) = &work;
         // SAFETY: only the lifetime is erased; `retract_and_wait` below keeps `work` (and all
         // it borrows) alive until no helper can call it any more, also when `work` panics.
         let ptr = TaskPtr(unsafe {
-            std::mem::transmute::<*const (dyn Fn() + Sync + '_), *const (dyn Fn() + Sync + 'static)>(
-                raw,
-            )
+            std::mem::transmute::<
+                *const (dyn Fn(usize) + Sync + '_),
+                *const (dyn Fn(usize) + Sync + 'static),
+            >(raw)
         });
         self.post(ptr);
-        let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(&work));
+        let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(0)));
         self.retract_and_wait();
         if let Err(p) = mine {
             std::panic::resume_unwind(p);
@@ -220,8 +291,9 @@ impl Drop for Crew {
     }
 }
 
-/// A helper's life: wait for a phase (spinning a little, then asleep), run it once, repeat.
-fn helper(board: &Board) {
+/// A helper's life: wait for a phase (spinning a little, then asleep), run it once as thread
+/// `me`, repeat.
+fn helper(board: &Board, me: usize) {
     let mut seen = 0u64;
     loop {
         let start = Instant::now();
@@ -243,12 +315,47 @@ fn helper(board: &Board) {
         drop(p);
         // SAFETY: the task is live: it was taken under the lock while posted, and the caller
         // does not return before `inside` drops back to zero.
-        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe { (*task.0)() }));
+        let run =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe { (*task.0)(me) }));
         if run.is_err() {
             board.panicked.store(true, Ordering::SeqCst);
         }
         // The last touch of the task.
         board.inside.fetch_sub(1, Ordering::Release);
+    }
+}
+
+/// The ranks of one list not yet claimed: positions `front..back`, packed in one word so that
+/// the owner (from the front, heaviest first) and the other threads (from the back, lightest
+/// first) claim each position exactly once.
+struct Span(AtomicU64);
+
+impl Span {
+    fn new(len: usize) -> Self {
+        Span(AtomicU64::new((len as u64) << 32))
+    }
+
+    fn front(&self) -> Option<usize> {
+        self.claim(|f, b| (f < b).then(|| (f, (b << 32) | (f + 1))))
+    }
+
+    fn back(&self) -> Option<usize> {
+        self.claim(|f, b| (f < b).then(|| (b - 1, ((b - 1) << 32) | f)))
+    }
+
+    /// `pick(front, back)` gives the claimed position and the new word, or `None` if empty.
+    fn claim(&self, pick: impl Fn(u64, u64) -> Option<(u64, u64)>) -> Option<usize> {
+        let mut v = self.0.load(Ordering::Relaxed);
+        loop {
+            let (pos, next) = pick(v & 0xffff_ffff, v >> 32)?;
+            match self
+                .0
+                .compare_exchange_weak(v, next, Ordering::Relaxed, Ordering::Relaxed)
+            {
+                Ok(_) => return Some(pos as usize),
+                Err(now) => v = now,
+            }
+        }
     }
 }
 
@@ -276,5 +383,75 @@ impl Lap {
         let t = now - self.last;
         self.last = now;
         t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_span_gives_each_position_once_from_both_ends() {
+        let s = Span::new(5);
+        let taken = [s.front(), s.back(), s.front(), s.back(), s.front()];
+        assert_eq!(taken, [Some(0), Some(4), Some(1), Some(3), Some(2)]);
+        assert_eq!((s.front(), s.back()), (None, None));
+        // Under contention: four threads drain one long span, every position exactly once.
+        let s = Span::new(10_000);
+        let seen: Vec<AtomicUsize> = (0..10_000).map(|_| AtomicUsize::new(0)).collect();
+        std::thread::scope(|sc| {
+            for t in 0..4 {
+                let (s, seen) = (&s, &seen);
+                sc.spawn(move || loop {
+                    let got = if t % 2 == 0 { s.front() } else { s.back() };
+                    let Some(i) = got else { break };
+                    seen[i].fetch_add(1, Ordering::Relaxed);
+                });
+            }
+        });
+        assert!(seen.iter().all(|c| c.load(Ordering::Relaxed) == 1));
+    }
+
+    #[test]
+    fn every_rank_runs_once_per_phase_on_any_thread_count() {
+        for threads in [1, 2, 3, 8] {
+            let mut crew = Crew::new(threads, 7);
+            let mut ranks: Vec<Rank> = (0..7).map(Rank::new).collect();
+            for phase in 0..50 {
+                // Costs that change from phase to phase, so the homes move.
+                crew.reorder(|k| ((k * 7 + phase) % 5) as f64 + 0.5);
+                crew.each(&mut ranks, || 0.0, |r, _| r.d2 += 1.0);
+            }
+            assert!(ranks.iter().all(|r| r.d2 == 50.0), "threads {threads}");
+            let mut homed: Vec<usize> = crew.lists.concat();
+            homed.sort();
+            assert_eq!(homed, (0..7).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn homes_move_only_for_a_real_gain_and_lists_run_heaviest_first() {
+        let mut crew = Crew::new(2, 4);
+        if crew.threads() < 2 {
+            return; // the system refused the helper thread
+        }
+        assert_eq!(crew.lists, vec![vec![0, 1], vec![2, 3]]);
+        // Loads 2 + 2 against 1 + 1: a rank of cost 2 is not below the gap of 2, so moving it
+        // would not shorten the busier share; nothing moves.
+        crew.reorder(|k| [2.0, 2.0, 1.0, 1.0][k]);
+        assert_eq!(crew.lists, vec![vec![0, 1], vec![2, 3]]);
+        // Loads 3 + 1 against 0.5 + 0.5: moving rank 1 (cost 1, nearest half the gap of 3)
+        // gives 3 against 2.
+        crew.reorder(|k| [3.0, 1.0, 0.5, 0.5][k]);
+        assert_eq!(crew.lists, vec![vec![0], vec![1, 2, 3]]);
+        // Loads 2 against 2.98: no rank of thread 1 is below the gap, nothing moves; the order
+        // follows the costs, heaviest first, ties in rank order.
+        crew.reorder(|k| [2.0, 1.0, 0.98, 1.0][k]);
+        assert_eq!(crew.lists, vec![vec![0], vec![1, 3, 2]]);
+        // A move that would gain less than MOVE_GAIN is not made: 1.06 against 1.0, moving a
+        // rank of 0.03 would give 1.03, under 3 % shorter.
+        let mut crew = Crew::new(2, 6);
+        crew.reorder(|k| [1.0, 0.03, 0.03, 1.0, 0.0, 0.0][k]);
+        assert_eq!(crew.lists, vec![vec![0, 1, 2], vec![3, 4, 5]]);
     }
 }
