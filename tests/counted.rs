@@ -31,11 +31,21 @@ pub(crate) fn record(
     extra: &[&str],
     every: Option<f64>,
 ) -> (dembal::trace::Trace, sim::SimOutcome) {
+    record_scene(dir, extra, every, bed_scene)
+}
+
+/// `record` of the scene `scene` gives for the settings.
+fn record_scene(
+    dir: &std::path::Path,
+    extra: &[&str],
+    every: Option<f64>,
+    scene: impl Fn(&[String]) -> dembal::config::Scene,
+) -> (dembal::trace::Trace, sim::SimOutcome) {
     let path = dir.join("bed.trace");
     let mut s = sets(&["balance.ranks=1"]);
     s.extend(sets(extra));
     let out = sim::run(
-        &bed_scene(&s),
+        &scene(&s),
         &SimOptions {
             trace: Some(path.clone()),
             trace_every: every,
@@ -188,6 +198,55 @@ fn replayed_configurations_match_their_live_runs() {
         100.0 * worst,
         100.0 * worst_migration
     );
+}
+
+/// The periodic bed (`periodic::periodic_bed`, periodic along x and y).
+fn periodic_bed_scene(sets: &[String]) -> dembal::config::Scene {
+    parse_scene("<pbed>", &crate::periodic::periodic_bed().toml(), sets)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn replays_of_a_periodic_bed_see_the_ghosts_across_its_faces() {
+    // A rank's ghosts include the cells across a periodic face (and METIS's graph joins the
+    // faces): the replay must count them as the live run does.
+    let dir = tempfile::tempdir().unwrap();
+    let (t, _) = record_scene(
+        dir.path(),
+        &["balance.scheme=\"none\""],
+        None,
+        periodic_bed_scene,
+    );
+    assert_eq!(t.header.periodic, [true, true, false]);
+    let model = CostModel::default_model();
+    for (k, p) in partitioners::NAMES.iter().enumerate() {
+        for scheme in ["none", "frequent"] {
+            let ranks = [2, 4][k % 2];
+            let s = sets(&[
+                &format!("balance.ranks={ranks}"),
+                &format!("balance.partitioner=\"{p}\""),
+                &format!("balance.scheme=\"{scheme}\""),
+                "balance.every=0.002",
+                "balance.threshold=0.3",
+            ]);
+            let label = format!("{p} {scheme} R={ranks}");
+            let live = sim::run(&periodic_bed_scene(&s), &quiet())
+                .expect("live")
+                .summary;
+            let scene = dembal::replay::scene_of(&t, "bed.trace", &s).expect("replay scene");
+            let rep = dembal::replay::replay(&t, &scene.balance, &model)
+                .expect("replay")
+                .summary;
+            let err = (rep.counted_parallel_s / live.counted_parallel_s - 1.0).abs();
+            assert!(
+                err < 0.02,
+                "{label}: replayed {} against live {} s",
+                rep.counted_parallel_s,
+                live.counted_parallel_s
+            );
+            assert_eq!(rep.lb_count, live.lb_count, "{label}: rebalances");
+        }
+    }
 }
 
 #[test]

@@ -392,6 +392,7 @@ fn dynamic_criterion_on_hand_built_loads() {
         [4, 4, 4],
         [0.0; 3],
         [1.0; 3],
+        [false; 3],
         1e-5,
     )
     .expect("balancer");

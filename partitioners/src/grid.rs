@@ -78,6 +78,19 @@ fn cell_count(dims: [usize; 3]) -> Result<usize, PartitionError> {
 /// cells have fewer neighbours). Fails with [`PartitionError::GridTooLarge`] if the cell or edge
 /// count overflows `usize`.
 pub fn grid_graph(dims: [usize; 3], stencil: Stencil) -> Result<CsrGraph, PartitionError> {
+    periodic_grid_graph(dims, stencil, [false; 3])
+}
+
+/// [`grid_graph`] of a grid that wraps around the axes marked in `periodic`: a cell on a
+/// periodic face neighbours the cells on the opposite face, as the particles across it do.
+/// Each neighbour is listed once and no cell is its own neighbour (along a periodic axis of
+/// one or two cells the wrap reaches the cell itself or the same neighbour twice), so the
+/// graph stays simple, as METIS requires; each list is sorted.
+pub fn periodic_grid_graph(
+    dims: [usize; 3],
+    stencil: Stencil,
+    periodic: [bool; 3],
+) -> Result<CsrGraph, PartitionError> {
     let n = cell_count(dims)?;
     let per_cell = match stencil {
         Stencil::Face6 => 6,
@@ -113,15 +126,44 @@ pub fn grid_graph(dims: [usize; 3], stencil: Stencil) -> Result<CsrGraph, Partit
     let mut xadj = Vec::with_capacity(n + 1);
     let mut adjncy = Vec::with_capacity(max_edges);
     xadj.push(0);
-    let [nx, ny, nz] = dims.map(|d| d as isize);
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
+    let d = dims.map(|d| d as isize);
+    // An index along an axis, wrapped where the axis is periodic; None outside the grid.
+    let wrap = |x: isize, k: usize| -> Option<isize> {
+        if (0..d[k]).contains(&x) {
+            Some(x)
+        } else if periodic[k] && d[k] > 0 {
+            Some(x.rem_euclid(d[k]))
+        } else {
+            None
+        }
+    };
+    let wraps = periodic.iter().zip(&dims).any(|(&p, &n)| p && n > 0);
+    for k in 0..d[2] {
+        for j in 0..d[1] {
+            for i in 0..d[0] {
+                let me = (i + d[0] * (j + d[1] * k)) as usize;
+                let start = adjncy.len();
                 for o in &offsets {
-                    let (a, b, c) = (i + o[0], j + o[1], k + o[2]);
-                    if a >= 0 && a < nx && b >= 0 && b < ny && c >= 0 && c < nz {
-                        adjncy.push((a + nx * (b + ny * c)) as usize);
+                    if let (Some(a), Some(b), Some(c)) =
+                        (wrap(i + o[0], 0), wrap(j + o[1], 1), wrap(k + o[2], 2))
+                    {
+                        let nb = (a + d[0] * (b + d[1] * c)) as usize;
+                        if nb != me {
+                            adjncy.push(nb);
+                        }
                     }
+                }
+                if wraps {
+                    // Wrapped neighbours break the offsets' order and may repeat.
+                    adjncy[start..].sort_unstable();
+                    let mut w = start;
+                    for r in start..adjncy.len() {
+                        if w == start || adjncy[r] != adjncy[w - 1] {
+                            adjncy[w] = adjncy[r];
+                            w += 1;
+                        }
+                    }
+                    adjncy.truncate(w);
                 }
                 xadj.push(adjncy.len());
             }

@@ -243,7 +243,8 @@ pub struct Balancer {
     pub ranks: usize,
     partitioner: Box<dyn Partitioner>,
     centres: Vec<[f64; 3]>,
-    /// The face-adjacency graph of the cells, built only for the graph partitioners (METIS).
+    /// The face-adjacency graph of the cells (joined across the periodic faces), built only
+    /// for the graph partitioners (METIS).
     graph: Option<CsrGraph>,
     at_step: u64,
     every_steps: u64,
@@ -252,8 +253,8 @@ pub struct Balancer {
 }
 
 impl Balancer {
-    /// A balancer over the `dims` grid with cells of edges `size` (per axis) starting at `origin`;
-    /// `dt` turns the scheme's times into steps.
+    /// A balancer over the `dims` grid with cells of edges `size` (per axis) starting at `origin`,
+    /// wrapping around the `periodic` axes; `dt` turns the scheme's times into steps.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         scheme: Scheme,
@@ -263,12 +264,17 @@ impl Balancer {
         dims: [usize; 3],
         origin: [f64; 3],
         size: [f64; 3],
+        periodic: [bool; 3],
         dt: f64,
     ) -> Result<Self, PartitionError> {
         let partitioner = partitioners::by_name(partitioner)?;
         let centres = grid::grid_centres(dims, origin, size)?;
         let graph = if partitioner.name().starts_with("metis") {
-            Some(grid::grid_graph(dims, grid::Stencil::Face6)?)
+            Some(grid::periodic_grid_graph(
+                dims,
+                grid::Stencil::Face6,
+                periodic,
+            )?)
         } else {
             None
         };

@@ -11,7 +11,8 @@ use crate::trace::Interval;
 const EMPTY_CELL: f64 = 1e-3;
 
 /// The cost weight of every one of `n_cells` cells from the sums of `iv` over `steps` steps,
-/// in modelled microseconds per step. A pair between two cells is shared half and half.
+/// in modelled microseconds per step. A pair between two cells is shared half and half; a
+/// pair through a periodic face is computed once from each side, so each cell has all of it.
 pub fn cell_costs(iv: &Interval, steps: u64, model: &CostModel, n_cells: usize) -> Vec<f64> {
     let per = 1.0 / steps.max(1) as f64;
     let mut work = vec![CellCounts::default(); n_cells];
@@ -21,10 +22,15 @@ pub fn cell_costs(iv: &Interval, steps: u64, model: &CostModel, n_cells: usize) 
         w.wall_contacts += s.wall_contacts as f64 * per;
         w.wall_checks += s.wall_checks as f64 * per;
     }
-    for (&(a, b), s) in &iv.pairs {
+    let pairs = iv.pairs.iter().map(|p| (p, false));
+    for ((&(a, b), s), image) in pairs.chain(iv.image_pairs.iter().map(|p| (p, true))) {
         let (slots, contacts) = (s.slot_steps as f64 * per, s.contacts as f64 * per);
-        let share = if a == b { 1.0 } else { 0.5 };
-        for c in [a, b].iter().take(if a == b { 1 } else { 2 }) {
+        let (share, sides) = match (image, a == b) {
+            (true, _) => (1.0, 2),
+            (false, true) => (1.0, 1),
+            (false, false) => (0.5, 2),
+        };
+        for c in [a, b].iter().take(sides) {
             let w = &mut work[*c as usize];
             w.pair_checks += share * slots;
             w.contacts += share * contacts;

@@ -8,6 +8,7 @@ use super::wire::{Reader, Writer};
 use super::Decomposition;
 use crate::dem::forces::ForceStats;
 use crate::dem::neighbour::{BuildStats, CellGrid, HistoryRows, ParticleHistory};
+use crate::dem::periodic::Periodic;
 use crate::dem::walls::WallFrame;
 use crate::dem::V3;
 use crate::dem::{Physics, Store};
@@ -524,8 +525,9 @@ pub struct RankTrace {
     cell_walls: Vec<u64>,
     /// Wall candidates per local cell at the last build.
     cell_wall_checks: Vec<u64>,
-    /// Cell pair of each local bucket, and its listed slots.
-    buckets: Vec<(u32, u32)>,
+    /// Cell pair of each local bucket (and whether it joins them through a periodic face),
+    /// and its listed slots.
+    buckets: Vec<(u32, u32, bool)>,
     bucket_slots: Vec<u64>,
     /// Bucket of each slot (u32::MAX: counted by another rank).
     slot_bucket: Vec<u32>,
@@ -553,8 +555,8 @@ impl Rank {
                 e.wall_contacts += t.cell_walls[k];
                 e.wall_checks += t.cell_wall_checks[k] * t.steps;
             }
-            for (k, &key) in t.buckets.iter().enumerate() {
-                let e = iv.pairs.entry(key).or_default();
+            for (k, &(a, b, image)) in t.buckets.iter().enumerate() {
+                let e = iv.pairs_of(image).entry((a, b)).or_default();
                 e.slot_steps += t.bucket_slots[k] * t.steps;
                 e.contacts += t.bucket_contacts[k];
             }
@@ -566,13 +568,18 @@ impl Rank {
 
     /// After a build: maps the new lists to cells and cell pairs and books what the build
     /// binned and listed.
-    pub(super) fn trace_rebuilt(&mut self, grid: &CellGrid, iv: &mut crate::trace::Interval) {
+    pub(super) fn trace_rebuilt(
+        &mut self,
+        grid: &CellGrid,
+        periodic: Option<&Periodic>,
+        iv: &mut crate::trace::Interval,
+    ) {
         self.trace_flush(iv);
         let Some(t) = self.trace.as_mut() else { return };
         let p = &self.store.p;
         let n = p.n_owned;
         let global: Vec<u32> = (0..p.len())
-            .map(|i| grid.cell_of(&p.pos[i]) as u32)
+            .map(|i| wrapped_cell(grid, periodic, &p.pos[i]))
             .collect();
         let mut cells: Vec<u32> = global[..n].to_vec();
         cells.sort_unstable();
@@ -603,17 +610,21 @@ impl Rank {
             t.cell_wall_checks[k as usize] += (c.wall_start[i + 1] - c.wall_start[i]) as u64;
         }
         t.cells = cells;
-        let keys: Vec<Option<(u32, u32)>> = c
+        // A slot through a periodic face has an image shift (`Contacts::shift`, empty
+        // without periodic axes).
+        let keys: Vec<Option<(u32, u32, bool)>> = c
             .pairs
             .iter()
-            .map(|&(a, b)| {
+            .enumerate()
+            .map(|(s, &(a, b))| {
                 ((a as usize) < n).then(|| {
                     let (x, y) = (global[a as usize], global[b as usize]);
-                    (x.min(y), x.max(y))
+                    let image = c.shift.get(s).is_some_and(|d| *d != V3::zeros());
+                    (x.min(y), x.max(y), image)
                 })
             })
             .collect();
-        let mut buckets: Vec<(u32, u32)> = keys.iter().flatten().copied().collect();
+        let mut buckets: Vec<(u32, u32, bool)> = keys.iter().flatten().copied().collect();
         buckets.sort_unstable();
         buckets.dedup();
         t.bucket_slots = vec![0; buckets.len()];
@@ -633,8 +644,8 @@ impl Rank {
         for (k, &cell) in t.cells.iter().enumerate() {
             iv.cells.entry(cell).or_default().binned += t.cell_particles[k];
         }
-        for (k, &key) in t.buckets.iter().enumerate() {
-            iv.pairs.entry(key).or_default().listed += t.bucket_slots[k];
+        for (k, &(a, b, image)) in t.buckets.iter().enumerate() {
+            iv.pairs_of(image).entry((a, b)).or_default().listed += t.bucket_slots[k];
         }
     }
 
@@ -657,12 +668,17 @@ impl Rank {
 
     /// Closes an interval: flushes, and books the particles per cell now and the moves
     /// since the last build.
-    pub(super) fn trace_close(&mut self, grid: &CellGrid, iv: &mut crate::trace::Interval) {
+    pub(super) fn trace_close(
+        &mut self,
+        grid: &CellGrid,
+        periodic: Option<&Periodic>,
+        iv: &mut crate::trace::Interval,
+    ) {
         self.trace_flush(iv);
         let Some(t) = self.trace.as_ref() else { return };
         let p = &self.store.p;
         for (i, &lc) in t.pcell.iter().enumerate() {
-            let now = grid.cell_of(&p.pos[i]) as u32;
+            let now = wrapped_cell(grid, periodic, &p.pos[i]);
             iv.cells.entry(now).or_default().now += 1;
             let then = t.cells[lc as usize];
             if now != then {
@@ -670,4 +686,14 @@ impl Rank {
             }
         }
     }
+}
+
+/// The background cell of `x` once wrapped into the box along the periodic axes (a
+/// particle that crossed a face since the last build is wrapped only at the next).
+fn wrapped_cell(grid: &CellGrid, periodic: Option<&Periodic>, x: &V3) -> u32 {
+    let mut y = *x;
+    if let Some(per) = periodic {
+        per.wrap(&mut y);
+    }
+    grid.cell_of(&y) as u32
 }

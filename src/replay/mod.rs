@@ -27,6 +27,7 @@ use crate::balance::{imbalance, Balancer, Costs, LbEvent, WeightModel};
 use crate::config::scene::Balance;
 use crate::cost::{CostModel, Counts, Feature, Stage};
 use crate::dem::neighbour::CellGrid;
+use crate::dem::periodic::Periodic;
 use crate::dem::V3;
 use crate::domain::Decomposition;
 use crate::trace::{Interval, Trace};
@@ -100,10 +101,16 @@ fn rank_counts(iv: &Interval, decomp: &Decomposition) -> Vec<Counts> {
             o[Feature::Binned] += s.binned as f64;
         }
     }
-    for (&(a, b), s) in &iv.pairs {
+    let pairs = iv.pairs.iter().map(|p| (p, false));
+    for ((&(a, b), s), image) in pairs.chain(iv.image_pairs.iter().map(|p| (p, true))) {
         let ra = decomp.owner[a as usize] as usize;
         let rb = decomp.owner[b as usize] as usize;
-        for r in [Some(ra), (rb != ra).then_some(rb)].into_iter().flatten() {
+        // A pair across two ranks is computed on both; one through a periodic face on the
+        // holder of each side, twice on a rank that holds both.
+        for r in [Some(ra), (image || rb != ra).then_some(rb)]
+            .into_iter()
+            .flatten()
+        {
             let o = &mut out[r];
             o[Feature::PairChecks] += s.slot_steps as f64;
             o[Feature::Contacts] += s.contacts as f64;
@@ -186,6 +193,7 @@ pub fn replay_with_cuts(
         grid.dims,
         h.origin,
         grid.size.into(),
+        h.periodic,
         h.dt,
     )
     .map_err(|e| e.to_string())?;
@@ -204,7 +212,15 @@ pub fn replay_with_cuts(
         ));
     }
     let (owner, _) = balancer.initial().map_err(|e| e.to_string())?;
-    let mut decomp = Decomposition::new(grid.clone(), balance.ranks, owner);
+    // The grid wraps where the scene did: ghosts across a periodic face count as the run's.
+    let hi = grid.origin
+        + grid.size.component_mul(&V3::new(
+            grid.dims[0] as f64,
+            grid.dims[1] as f64,
+            grid.dims[2] as f64,
+        ));
+    let periodic = Periodic::new(h.periodic, (grid.origin, hi));
+    let mut decomp = Decomposition::with_periodic(grid.clone(), balance.ranks, owner, periodic);
     let n_cells = grid.n_cells();
     let (mut slowest, mut mean, mut imb_max) = (0.0, 0.0, 1.0f64);
     let (mut counted_lb, mut measured_partition, mut migrated) = (0.0, 0.0, 0u64);
@@ -272,7 +288,7 @@ pub fn replay_with_cuts(
             .map_err(|e| e.to_string())?;
         if let Some(rb) = decision {
             let old = std::mem::take(&mut decomp.owner);
-            decomp = Decomposition::new(grid.clone(), balance.ranks, rb.owner);
+            decomp = Decomposition::with_periodic(grid.clone(), balance.ranks, rb.owner, periodic);
             let (mig, reb, moved) = rebalance_work(iv, &old, &decomp);
             let most = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
             let mut ev = rb.event;

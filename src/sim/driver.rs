@@ -307,6 +307,7 @@ pub fn run_with<T: Transport>(
                     dims: grid.dims,
                     origin: [grid.origin.x, grid.origin.y, grid.origin.z],
                     cell_size: grid.size.into(),
+                    periodic: sim.dom.decomp.periodic.map_or([false; 3], |p| p.axes),
                     steps: total,
                 },
                 intervals,

@@ -104,6 +104,7 @@ impl<'a, T: Transport> Simulation<'a, T> {
             grid.dims,
             [grid.origin.x, grid.origin.y, grid.origin.z],
             grid.size.into(),
+            phys.periodic.map_or([false; 3], |p| p.axes),
             phys.dt,
         )
         .map_err(SimError::Partition)?;

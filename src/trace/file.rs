@@ -4,10 +4,10 @@
 //! Layout (all integers LEB128 varints unless said; f64 as 8 bytes little-endian):
 //! ```text
 //! "DEMBALTR"  8 bytes magic
-//! version     u32 little-endian (4; 3 had one cubic cell_size)
+//! version     u32 little-endian (5; 4 had no periodic axes, 3 one cubic cell_size)
 //! header      u32 little-endian length, then that many bytes of JSON: scene, scene_doc,
 //!             code_version, dt, every, dims [3], origin [3], cell_size [3] (the cell edge
-//!             per axis), steps
+//!             per axis), periodic [3] (booleans: the grid wraps around the axis), steps
 //! intervals   repeated until the end marker:
 //!   first, last                       steps (first..=last)
 //!   time                              f64
@@ -16,6 +16,7 @@
 //!             particle_steps, wall_contacts, wall_checks, binned, now
 //!   n_pairs, then per pair (ascending by (a, b)): a - previous a, b - a,
 //!             slot_steps, contacts, listed
+//!   n_image_pairs, then the pairs through a periodic face, the same way
 //!   n_moves, then per move (ascending by (from, to)): from - previous from,
 //!             zigzag(to - from), particles
 //!   n_build_moves, then the same per move between consecutive builds
@@ -29,7 +30,7 @@ use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"DEMBALTR";
 const END: &[u8; 8] = b"DEMBALEN";
-const VERSION: u32 = 4;
+const VERSION: u32 = 5;
 
 fn varint(out: &mut Vec<u8>, mut v: u64) {
     loop {
@@ -60,7 +61,7 @@ pub fn encode(trace: &Trace) -> Vec<u8> {
     let json = serde_json::json!({
         "scene": h.scene, "scene_doc": h.scene_doc, "code_version": h.code_version,
         "dt": h.dt, "every": h.every, "dims": h.dims, "origin": h.origin,
-        "cell_size": h.cell_size, "steps": h.steps,
+        "cell_size": h.cell_size, "periodic": h.periodic, "steps": h.steps,
     })
     .to_string();
     out.extend_from_slice(&(json.len() as u32).to_le_bytes());
@@ -88,14 +89,16 @@ pub fn encode(trace: &Trace) -> Vec<u8> {
                 varint(&mut out, v);
             }
         }
-        varint(&mut out, iv.pairs.len() as u64);
-        let mut prev = 0u64;
-        for (&(a, b), s) in &iv.pairs {
-            varint(&mut out, a as u64 - prev);
-            prev = a as u64;
-            varint(&mut out, (b - a) as u64);
-            for v in [s.slot_steps, s.contacts, s.listed] {
-                varint(&mut out, v);
+        for pairs in [&iv.pairs, &iv.image_pairs] {
+            varint(&mut out, pairs.len() as u64);
+            let mut prev = 0u64;
+            for (&(a, b), s) in pairs {
+                varint(&mut out, a as u64 - prev);
+                prev = a as u64;
+                varint(&mut out, (b - a) as u64);
+                for v in [s.slot_steps, s.contacts, s.listed] {
+                    varint(&mut out, v);
+                }
             }
         }
         for moves in [&iv.moves, &iv.build_moves] {
@@ -202,6 +205,13 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
         dims: dims.map(|x| x as usize),
         origin: arr("origin")?,
         cell_size: arr("cell_size")?,
+        periodic: {
+            let a = json["periodic"]
+                .as_array()
+                .filter(|a| a.len() == 3 && a.iter().all(|b| b.is_boolean()))
+                .ok_or("header field `periodic` is not three booleans")?;
+            [0, 1, 2].map(|i| a[i].as_bool() == Some(true))
+        },
         steps: num("steps")? as u64,
     };
     let n_cells = header.n_cells() as u64;
@@ -243,20 +253,22 @@ pub fn decode(bytes: &[u8]) -> Result<Trace, String> {
             };
             iv.cells.insert(prev as u32, sums);
         }
-        let mut prev = 0u64;
-        for _ in 0..r.varint()? {
-            prev += r.u32()? as u64;
-            let b = prev + r.u32()? as u64;
-            if b >= n_cells {
-                return Err(format!("cell {b} outside the {n_cells}-cell grid"));
+        for pairs in [&mut iv.pairs, &mut iv.image_pairs] {
+            let mut prev = 0u64;
+            for _ in 0..r.varint()? {
+                prev += r.u32()? as u64;
+                let b = prev + r.u32()? as u64;
+                if b >= n_cells {
+                    return Err(format!("cell {b} outside the {n_cells}-cell grid"));
+                }
+                let [slot_steps, contacts, listed] = r.varints()?;
+                let sums = PairSums {
+                    slot_steps,
+                    contacts,
+                    listed,
+                };
+                pairs.insert((prev as u32, b as u32), sums);
             }
-            let [slot_steps, contacts, listed] = r.varints()?;
-            let sums = PairSums {
-                slot_steps,
-                contacts,
-                listed,
-            };
-            iv.pairs.insert((prev as u32, b as u32), sums);
         }
         for moves in [&mut iv.moves, &mut iv.build_moves] {
             let mut prev = 0u64;
@@ -325,6 +337,14 @@ mod tests {
                 listed: 1,
             },
         );
+        iv.image_pairs.insert(
+            (3, 900),
+            PairSums {
+                slot_steps: 40,
+                contacts: 12,
+                listed: 2,
+            },
+        );
         iv.moves.insert((4, 3), 2);
         iv.build_moves.insert((3, 4), 5);
         iv.moves.insert((900, 899), 1);
@@ -338,6 +358,7 @@ mod tests {
                 dims: [10, 10, 10],
                 origin: [0.0, -1.0, 0.5],
                 cell_size: [0.01, 0.012, 0.01],
+                periodic: [false, true, false],
                 steps: 100,
             },
             intervals: vec![

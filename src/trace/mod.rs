@@ -14,7 +14,9 @@
 //!   one, summed over steps), wall contacts, particles binned at builds, and the particles
 //!   in the cell now (at the interval's last step, for the balancer's weights);
 //! - per cell pair (a cell with itself or with one of its 26 neighbours): pair slots summed
-//!   over steps, touching contacts summed over steps, slots listed at builds;
+//!   over steps, touching contacts summed over steps, slots listed at builds; the pairs joined
+//!   through a periodic face (a particle and another's image) apart, since each side of such
+//!   a pair is computed by the rank holding it, also when one rank holds both;
 //! - the moves: particles whose cell now differs from their cell at the last build, by
 //!   (from, to) (for migration at a rebalance), and the moves between consecutive builds
 //!   (the migration of the natural rebuilds);
@@ -65,6 +67,10 @@ pub struct Interval {
     pub builds: Vec<u64>,
     pub cells: BTreeMap<u32, CellSums>,
     pub pairs: BTreeMap<(u32, u32), PairSums>,
+    /// The pairs joined through a periodic face, one side counted (as a pair across two
+    /// ranks is): the rank holding each side computes it, so a replay books them on both
+    /// cells' owners, twice on one owner of both.
+    pub image_pairs: BTreeMap<(u32, u32), PairSums>,
     /// Particles by (cell at the last build, cell now) where the two differ.
     pub moves: BTreeMap<(u32, u32), u64>,
     /// Particles by (cell at the previous build, cell at this build) where the two differ,
@@ -86,6 +92,15 @@ impl Interval {
         out
     }
 
+    /// The pair sums of pairs inside the box (`image` false) or through a periodic face.
+    pub fn pairs_of(&mut self, image: bool) -> &mut BTreeMap<(u32, u32), PairSums> {
+        if image {
+            &mut self.image_pairs
+        } else {
+            &mut self.pairs
+        }
+    }
+
     /// Adds `other`'s sums (the same interval seen by another rank) to these.
     pub fn merge(&mut self, other: &Interval) {
         for (&c, s) in &other.cells {
@@ -96,11 +111,16 @@ impl Interval {
             e.binned += s.binned;
             e.now += s.now;
         }
-        for (&k, s) in &other.pairs {
-            let e = self.pairs.entry(k).or_default();
-            e.slot_steps += s.slot_steps;
-            e.contacts += s.contacts;
-            e.listed += s.listed;
+        for (mine, theirs) in [
+            (&mut self.pairs, &other.pairs),
+            (&mut self.image_pairs, &other.image_pairs),
+        ] {
+            for (&k, s) in theirs {
+                let e = mine.entry(k).or_default();
+                e.slot_steps += s.slot_steps;
+                e.contacts += s.contacts;
+                e.listed += s.listed;
+            }
         }
         for (&k, &n) in &other.moves {
             *self.moves.entry(k).or_default() += n;
@@ -126,6 +146,9 @@ pub struct Header {
     pub origin: [f64; 3],
     /// The cell's edge along each axis.
     pub cell_size: [f64; 3],
+    /// The scene's periodic axes: the grid wraps around them (a rank's ghosts and METIS's
+    /// graph reach across those faces).
+    pub periodic: [bool; 3],
     /// Steps of the run.
     pub steps: u64,
 }

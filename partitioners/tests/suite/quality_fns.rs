@@ -1,7 +1,7 @@
 //! Quality functions on hand-built examples, and the relabelling.
 
 use super::{names, run, Grid};
-use partitioners::grid::{grid_graph, Stencil};
+use partitioners::grid::{grid_graph, periodic_grid_graph, Stencil};
 use partitioners::quality::{self, Migration};
 
 /// A 2 x 2 x 1 grid: cells 0 1 / 2 3, edges 0-1, 0-2, 1-3, 2-3.
@@ -18,6 +18,54 @@ fn cut_and_halo_on_a_square() {
     assert_eq!(quality::cut_edges(&gr, &[0, 0, 0, 0]).unwrap(), 0);
     assert_eq!(quality::halo_cells(&gr, &[0, 0, 0, 0]).unwrap(), 0);
     assert_eq!(quality::cut_edges(&gr, &[0, 1, 1, 0]).unwrap(), 4);
+}
+
+/// A periodic axis joins its two faces; along an axis of two cells the neighbour across the
+/// face is the one inside (listed once), along an axis of one cell the cell itself (not
+/// listed). Every periodic graph is symmetric, sorted and without repeats.
+#[test]
+fn periodic_grid_graphs_join_the_faces_once() {
+    // 4 x 1 x 1 periodic along x: a ring.
+    let g = periodic_grid_graph([4, 1, 1], Stencil::Face6, [true, false, false]).unwrap();
+    assert_eq!(g.as_graph().neighbours(0), &[1, 3]);
+    assert_eq!(g.as_graph().neighbours(3), &[0, 2]);
+    // Periodic along y too, but y has one cell: nothing more.
+    let h = periodic_grid_graph([4, 1, 1], Stencil::Face6, [true, true, false]).unwrap();
+    assert_eq!(h.adjncy, g.adjncy);
+    // 3 x 2 x 1 periodic along y (two cells): 0's y-neighbour is 3, once.
+    let g = periodic_grid_graph([3, 2, 1], Stencil::Face6, [false, true, false]).unwrap();
+    assert_eq!(g.as_graph().neighbours(0), &[1, 3]);
+    assert_eq!(g.as_graph().neighbours(4), &[1, 3, 5]);
+    // Without periodic axes it is the plain graph.
+    let plain = grid_graph([3, 3, 3], Stencil::Full26).unwrap();
+    let same = periodic_grid_graph([3, 3, 3], Stencil::Full26, [false; 3]).unwrap();
+    assert_eq!((plain.xadj, plain.adjncy), (same.xadj, same.adjncy));
+    for (dims, per, st) in [
+        ([5, 2, 3], [true, true, false], Stencil::Face6),
+        ([3, 3, 3], [true, true, true], Stencil::Full26),
+        ([2, 2, 2], [true, false, true], Stencil::Full26),
+    ] {
+        let g = periodic_grid_graph(dims, st, per).unwrap();
+        let gr = g.as_graph();
+        let n = dims.iter().product::<usize>();
+        for c in 0..n {
+            let nb = gr.neighbours(c);
+            assert!(
+                nb.windows(2).all(|w| w[0] < w[1]),
+                "{dims:?} cell {c}: {nb:?}"
+            );
+            assert!(!nb.contains(&c), "{dims:?} cell {c} lists itself");
+            for &o in nb {
+                assert!(
+                    gr.neighbours(o).contains(&c),
+                    "{dims:?}: {c} -> {o} one way"
+                );
+            }
+        }
+    }
+    // Fully periodic 3 x 3 x 3 with 26 neighbours: every cell sees all 26 others.
+    let g = periodic_grid_graph([3, 3, 3], Stencil::Full26, [true; 3]).unwrap();
+    assert!((0..27).all(|c| g.as_graph().neighbours(c).len() == 26));
 }
 
 #[test]
