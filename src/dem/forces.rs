@@ -288,10 +288,11 @@ fn separation<const PERIODIC: bool>(c: &Contacts, p: &Particles, s: usize) -> (V
 }
 
 /// The first pass: every slot's distance test, in slot order. A slot that stops touching
-/// forgets its history and leaves zeros (so the gather can add every listed slot without
-/// asking which are in contact); one that starts touching starts without history. The
-/// touching slots go to `c.touching`, written without a branch on the test (whether a slot
-/// touches is a coin flip the branch predictor cannot learn; a change of state is rare).
+/// forgets its history and gives its result entry back, reading entry 0's zeros from then on
+/// (so the gather can add every listed slot without asking which are in contact); one that
+/// starts touching takes an entry and starts without history. The touching slots go to
+/// `c.touching`, written without a branch on the test (whether a slot touches is a coin flip
+/// the branch predictor cannot learn; a change of state is rare).
 #[inline(always)]
 fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
     let n = c.pairs.len();
@@ -304,12 +305,12 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
         // Negated so that a NaN distance counts as touching, as in `pairs_scalar`.
         #[allow(clippy::neg_cmp_op_on_partial_ord)]
         let touches = !(d2 >= rsum * rsum);
-        if touches != c.active[s] {
-            c.active[s] = touches;
+        if touches != c.is_active(s) {
             if touches {
+                c.start(s);
                 c.set_history(s, &History::default());
             } else {
-                c.out[s] = SlotOut::default();
+                c.stop(s);
             }
         }
         touching[count] = s as u32;
@@ -331,15 +332,14 @@ fn pairs_scalar<R: Rolling, T: Tangential, const PERIODIC: bool>(
     for s in 0..c.pairs.len() {
         let (d, d2, rsum) = separation::<PERIODIC>(c, p, s);
         if d2 >= rsum * rsum {
-            if c.active[s] {
-                c.active[s] = false;
-                c.out[s] = SlotOut::default();
+            if c.is_active(s) {
+                c.stop(s);
             }
             continue;
         }
-        if !c.active[s] {
+        if !c.is_active(s) {
+            c.start(s);
             c.set_history(s, &History::default());
-            c.active[s] = true;
         }
         contacts += 1;
         deep = deep.max(pair_scalar::<R, T>(c, p, table, s, &d, d2, dt));
@@ -425,7 +425,7 @@ fn pair_scalar<R: Rolling, T: Tangential>(
     let mut hist = c.history(s);
     let out = hertz_mindlin::<R, T>(params, &input, &mut hist, dt);
     c.set_history(s, &hist);
-    c.out[s] = if T::ACTIVE {
+    c.out[c.entry[s] as usize] = if T::ACTIVE {
         let nxft = n.cross(&out.f_t);
         SlotOut {
             f: out.force,
@@ -541,7 +541,7 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     };
     for l in 0..N {
         let s = slots[l];
-        c.out[s] = SlotOut {
+        c.out[c.entry[s] as usize] = SlotOut {
             f: out.force.lane(l),
             t_lo: t_lo.lane(l),
             t_hi: t_hi.lane(l),
@@ -575,11 +575,12 @@ fn gather_and_walls<R: Rolling, T: Tangential>(
     for i in 0..p.n_owned {
         let mut f = V3::zeros();
         let mut t = V3::zeros();
-        // Slots of pairs not in contact hold +0.0, and adding +0.0 changes no sum that starts
-        // at +0.0 (x + 0.0 == x for every x but -0.0, and such a sum is never -0.0): the result
-        // is the sum over touching contacts in partner-id order, whatever else the row holds.
+        // Slots of pairs not in contact read entry 0, +0.0, and adding +0.0 changes no sum
+        // that starts at +0.0 (x + 0.0 == x for every x but -0.0, and such a sum is never
+        // -0.0): the result is the sum over touching contacts in partner-id order, whatever
+        // else the row holds.
         for k in c.row_start[i] as usize..c.row_start[i + 1] as usize {
-            let o = &c.out[c.src[k] as usize];
+            let o = &c.out[c.entry[c.src[k] as usize] as usize];
             if c.is_lo(k) {
                 f += o.f;
                 t += o.t_lo;
@@ -731,7 +732,7 @@ mod tests {
         // Some slots carry history (a long spring slides), some start new.
         for s in 0..c.pairs.len() {
             if rng.next_f64() < 0.6 {
-                c.active[s] = true;
+                c.start(s);
                 let scale = if rng.next_f64() < 0.2 { 1e-3 } else { 1e-6 };
                 c.tangential[s] = V3::new(
                     rng.uniform(-scale, scale),
@@ -807,7 +808,11 @@ mod tests {
                 .map(|s| c.history(s))
                 .flat_map(|h| [h.tangential, h.rolling])
                 .collect();
-            let out: Vec<V3> = c.out.iter().flat_map(|o| [o.f, o.t_lo, o.t_hi]).collect();
+            // Per slot (zeros while apart), whatever entry holds it.
+            let out: Vec<V3> = (0..c.pairs.len())
+                .map(|s| c.slot_out(s))
+                .flat_map(|o| [o.f, o.t_lo, o.t_hi])
+                .collect();
             let got = (
                 bits(&p.force),
                 bits(&p.torque),
@@ -815,7 +820,7 @@ mod tests {
                 bits(&p.omega),
                 bits(&hist),
                 bits(&out),
-                c.active.clone(),
+                (0..c.pairs.len()).map(|s| c.is_active(s)).collect::<Vec<_>>(),
                 checks,
             );
             match &reference {

@@ -8,7 +8,11 @@
 //! - the pair's result goes to a slot; a particle sums its slots in row order, so its force is
 //!   a sum in partner-id order, whatever the memory order, the rank count or the list length;
 //! - only touching pairs are summed, and a pair that stops touching forgets its history, so
-//!   the physics does not depend on which non-touching pairs the list happens to hold.
+//!   the physics does not depend on which non-touching pairs the list happens to hold;
+//! - only touching pairs hold a result: a slot that touches has an entry (`Contacts::entry`)
+//!   in the result array, taken when it starts touching and given back when it stops; every
+//!   apart slot reads entry 0, which holds zeros. On a settled bed about two of three listed
+//!   pairs touch, so the apart third costs 4 bytes instead of a 72-byte result.
 //!
 //! History survives rebuilds and migrations as `HistoryRows`: per owned particle, its active
 //! contacts keyed by partner id (or wall index), exported before a rebuild and merged back in.
@@ -175,9 +179,9 @@ impl HistoryRows {
 const IS_LO: u8 = 1; // the row's particle has the lower id of the pair
 const GHOST: u8 = 2; // the partner is a ghost
 
-/// A pair slot's result: the force on the lower-id particle (the other gets its negative) and
-/// each particle's torque. Kept together because the gather reads them together: one place
-/// in memory per row entry instead of two.
+/// A touching pair's result: the force on the lower-id particle (the other gets its negative)
+/// and each particle's torque. Kept together because the gather reads them together: one
+/// place in memory per row entry instead of two.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SlotOut {
     pub f: V3,
@@ -209,9 +213,16 @@ pub struct Contacts {
     /// Whether a law of the table keeps a rolling spring (`PairTable::keeps_rolling_spring`):
     /// set by `Store::build` before the lists are built.
     pub spring: bool,
-    pub active: Vec<bool>,
-    /// Per slot, what the pair does to its two particles (zeros while not touching).
+    /// Per slot, its entry in `out` while it touches (taken when it starts, given back when
+    /// it stops), 0 while apart: entry 0 is never given out and holds zeros, so the gather
+    /// reads every listed slot without asking which touch (`is_active`, `slot_out`).
+    pub entry: Vec<u32>,
+    /// Per entry, what its touching pair does to its two particles; entry 0 zeros. An entry
+    /// given back keeps its last result until it is given out again and overwritten in the
+    /// same force pass, before the gather reads it.
     pub out: Vec<SlotOut>,
+    /// Entries given back since the build, taken again first (last in, first out).
+    free: Vec<u32>,
     /// Wall candidates of owned slot i: wall_start[i]..wall_start[i+1], sorted by wall index.
     pub wall_start: Vec<u32>,
     pub wall: Vec<u16>,
@@ -435,11 +446,13 @@ impl Contacts {
         if self.spring {
             self.rolling.resize(np, V3::zeros());
         }
-        self.active.clear();
-        self.active.resize(np, false);
-        // Every slot starts at zero: the force stage adds all listed slots (see forces.rs).
+        // Every slot starts apart, reading entry 0 (zeros); the carried contacts take entries
+        // below, in slot order, so the first force pass after a build reads them in order.
+        self.entry.clear();
+        self.entry.resize(np, 0);
         self.out.clear();
-        self.out.resize(np, SlotOut::default());
+        self.out.push(SlotOut::default());
+        self.free.clear();
 
         // Merge the carried history into the computing slots (both sorted by partner id).
         for i in 0..n_owned {
@@ -459,9 +472,9 @@ impl Contacts {
                 if history.partner[h] == pid {
                     let s = self.src[k] as usize;
                     let computes = self.flags[k] & (IS_LO | GHOST) != 0;
-                    if computes {
+                    if computes && self.entry[s] == 0 {
+                        self.start(s);
                         self.set_history(s, &history.hist[h]);
-                        self.active[s] = true;
                     }
                 }
             }
@@ -529,8 +542,12 @@ impl Contacts {
         cut(&mut self.shift);
         cut(&mut self.tangential);
         cut(&mut self.rolling);
-        cut(&mut self.active);
+        cut(&mut self.entry);
+        // Contacts that start touching before the next build take entries beyond the carried
+        // ones: a sixteenth more room now, so that the first of them does not double the array.
         cut(&mut self.out);
+        self.out.reserve_exact(self.out.len() / 16);
+        cut(&mut self.free);
         cut(&mut self.wall_start);
         cut(&mut self.wall);
         cut(&mut self.wall_tangential);
@@ -550,7 +567,7 @@ impl Contacts {
         for i in 0..p.n_owned {
             for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
                 let s = self.src[k] as usize;
-                if self.active[s] {
+                if self.is_active(s) {
                     out.partner.push(p.id[self.nbr[k] as usize]);
                     out.hist.push(self.history(s));
                 }
@@ -578,8 +595,9 @@ impl Contacts {
             part("contacts.shift", &self.shift),
             part("contacts.tangential", &self.tangential),
             part("contacts.rolling", &self.rolling),
-            part("contacts.active", &self.active),
+            part("contacts.entry", &self.entry),
             part("contacts.out", &self.out),
+            part("contacts.free", &self.free),
             part("contacts.wall_start", &self.wall_start),
             part("contacts.wall", &self.wall),
             part("contacts.wall_tangential", &self.wall_tangential),
@@ -595,6 +613,47 @@ impl Contacts {
     /// Bytes held by the lists and slots.
     pub fn bytes(&self) -> usize {
         total(&self.memory())
+    }
+
+    /// Whether slot `s` touched at the last force pass (or carries history since the build).
+    #[inline(always)]
+    pub fn is_active(&self, s: usize) -> bool {
+        self.entry[s] != 0
+    }
+
+    /// Slot `s`'s result of the last force pass: zeros while apart.
+    #[inline(always)]
+    pub fn slot_out(&self, s: usize) -> SlotOut {
+        self.out[self.entry[s] as usize]
+    }
+
+    /// Slot `s` starts touching: it takes an entry, a given-back one first. The array grows
+    /// by a sixteenth when full, not by doubling: it holds the contacts of one build, and on a
+    /// settled bed a build's contacts change little.
+    #[inline]
+    pub fn start(&mut self, s: usize) {
+        debug_assert_eq!(self.entry[s], 0, "slot {s} already touches");
+        let e = match self.free.pop() {
+            Some(e) => e,
+            None => {
+                let e = self.out.len();
+                if e == self.out.capacity() {
+                    self.out.reserve_exact(e / 16 + 16);
+                }
+                self.out.push(SlotOut::default());
+                e as u32
+            }
+        };
+        self.entry[s] = e;
+    }
+
+    /// Slot `s` stops touching: its entry is given back and it reads entry 0 (zeros).
+    #[inline]
+    pub fn stop(&mut self, s: usize) {
+        let e = self.entry[s];
+        debug_assert_ne!(e, 0, "slot {s} does not touch");
+        self.free.push(e);
+        self.entry[s] = 0;
     }
 
     /// Slot `s`'s history (the rolling spring zero without `spring`).

@@ -502,8 +502,8 @@ impl Rank {
         let n = self.store.p.n_owned as u32;
         c.pairs
             .iter()
-            .zip(&c.active)
-            .filter(|(&(a, _), &on)| on && a < n)
+            .zip(&c.entry)
+            .filter(|(&(a, _), &e)| e != 0 && a < n)
             .count() as u64
     }
 }
@@ -643,7 +643,7 @@ impl Rank {
         let Some(t) = self.trace.as_mut() else { return };
         let c = &self.store.contacts;
         for (s, &b) in t.slot_bucket.iter().enumerate() {
-            if b != u32::MAX && c.active[s] {
+            if b != u32::MAX && c.is_active(s) {
                 t.bucket_contacts[b as usize] += 1;
             }
         }
