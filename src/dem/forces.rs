@@ -516,17 +516,19 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     } else {
         PairLanes::gather(std::array::from_fn(|l| table.get(mat[l].0, mat[l].1)))
     };
+    // Each touching slot's entry: its spring and, after the kernel, its result.
+    let e: [usize; N] = std::array::from_fn(|l| c.entry[slots[l]] as usize);
     let mut hist = HistoryLanes {
         tangential: V3L {
-            x: lanes(|l| c.tangential[slots[l]].x),
-            y: lanes(|l| c.tangential[slots[l]].y),
-            z: lanes(|l| c.tangential[slots[l]].z),
+            x: lanes(|l| c.tangential[e[l]].x),
+            y: lanes(|l| c.tangential[e[l]].y),
+            z: lanes(|l| c.tangential[e[l]].z),
         },
         rolling: if c.spring {
             V3L {
-                x: lanes(|l| c.rolling[slots[l]].x),
-                y: lanes(|l| c.rolling[slots[l]].y),
-                z: lanes(|l| c.rolling[slots[l]].z),
+                x: lanes(|l| c.rolling[e[l]].x),
+                y: lanes(|l| c.rolling[e[l]].y),
+                z: lanes(|l| c.rolling[e[l]].z),
             }
         } else {
             V3L::zeros()
@@ -540,15 +542,15 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
         (out.m_roll, -out.m_roll)
     };
     for l in 0..N {
-        let s = slots[l];
-        c.out[c.entry[s] as usize] = SlotOut {
+        let e = e[l];
+        c.out[e] = SlotOut {
             f: out.force.lane(l),
             t_lo: t_lo.lane(l),
             t_hi: t_hi.lane(l),
         };
-        c.tangential[s] = hist.tangential.lane(l);
+        c.tangential[e] = hist.tangential.lane(l);
         if c.spring {
-            c.rolling[s] = hist.rolling.lane(l);
+            c.rolling[e] = hist.rolling.lane(l);
         }
     }
     0.5 * rsum - dist
@@ -734,18 +736,27 @@ mod tests {
             if rng.next_f64() < 0.6 {
                 c.start(s);
                 let scale = if rng.next_f64() < 0.2 { 1e-3 } else { 1e-6 };
-                c.tangential[s] = V3::new(
+                let tangential = V3::new(
                     rng.uniform(-scale, scale),
                     rng.uniform(-scale, scale),
                     rng.uniform(-scale, scale),
                 );
-                if spring {
-                    c.rolling[s] = V3::new(
+                let rolling = if spring {
+                    V3::new(
                         rng.uniform(-1e-6, 1e-6),
                         rng.uniform(-1e-6, 1e-6),
                         rng.uniform(-1e-6, 1e-6),
-                    );
-                }
+                    )
+                } else {
+                    V3::zeros()
+                };
+                c.set_history(
+                    s,
+                    &History {
+                        tangential,
+                        rolling,
+                    },
+                );
             }
         }
         (c, p)

@@ -9,10 +9,11 @@
 //!   a sum in partner-id order, whatever the memory order, the rank count or the list length;
 //! - only touching pairs are summed, and a pair that stops touching forgets its history, so
 //!   the physics does not depend on which non-touching pairs the list happens to hold;
-//! - only touching pairs hold a result: a slot that touches has an entry (`Contacts::entry`)
-//!   in the result array, taken when it starts touching and given back when it stops; every
-//!   apart slot reads entry 0, which holds zeros. On a settled bed about two of three listed
-//!   pairs touch, so the apart third costs 4 bytes instead of a 72-byte result.
+//! - only touching pairs hold a result and a history: a slot that touches has an entry
+//!   (`Contacts::entry`) in the result and spring arrays, taken when it starts touching and
+//!   given back when it stops; every apart slot reads entry 0, which holds zeros. On a
+//!   settled bed about two of three listed pairs touch, so the apart third costs 4 bytes
+//!   instead of a 72-byte result and a 24-byte spring (48 with a rolling spring).
 //!
 //! History survives rebuilds and migrations as `HistoryRows`: per owned particle, its active
 //! contacts keyed by partner id (or wall index), exported before a rebuild and merged back in.
@@ -204,18 +205,19 @@ pub struct Contacts {
     /// (`dem::periodic`): the force loop takes `d = (x_hi + shift) - x_lo`. Empty without
     /// periodic axes.
     pub shift: Vec<V3>,
-    /// Per slot, the tangential spring (`History::tangential`).
+    /// Per entry (`entry`), the tangential spring (`History::tangential`); entry 0 zeros.
     pub tangential: Vec<V3>,
-    /// Per slot, the EPSD rolling spring (`History::rolling`), only when `spring`; empty
-    /// otherwise, where no law of the table writes it and it would stay zero (24 bytes a slot
-    /// saved). `history` and `set_history` read and write both as one `History`.
+    /// Per entry, the EPSD rolling spring (`History::rolling`), only when `spring`; empty
+    /// otherwise, where no law of the table writes it and it would stay zero (24 bytes a
+    /// contact saved). `history` and `set_history` read and write both as one `History`.
     pub rolling: Vec<V3>,
     /// Whether a law of the table keeps a rolling spring (`PairTable::keeps_rolling_spring`):
     /// set by `Store::build` before the lists are built.
     pub spring: bool,
-    /// Per slot, its entry in `out` while it touches (taken when it starts, given back when
-    /// it stops), 0 while apart: entry 0 is never given out and holds zeros, so the gather
-    /// reads every listed slot without asking which touch (`is_active`, `slot_out`).
+    /// Per slot, its entry in `out`, `tangential` and `rolling` while it touches (taken when
+    /// it starts, given back when it stops), 0 while apart: entry 0 is never given out and
+    /// holds zeros, so the gather reads every listed slot without asking which touch
+    /// (`is_active`, `slot_out`, `history`).
     pub entry: Vec<u32>,
     /// Per entry, what its touching pair does to its two particles; entry 0 zeros. An entry
     /// given back keeps its last result until it is given out again and overwritten in the
@@ -441,10 +443,10 @@ impl Contacts {
 
         let np = self.pairs.len();
         self.tangential.clear();
-        self.tangential.resize(np, V3::zeros());
+        self.tangential.push(V3::zeros());
         self.rolling.clear();
         if self.spring {
-            self.rolling.resize(np, V3::zeros());
+            self.rolling.push(V3::zeros());
         }
         // Every slot starts apart, reading entry 0 (zeros); the carried contacts take entries
         // below, in slot order, so the first force pass after a build reads them in order.
@@ -540,13 +542,15 @@ impl Contacts {
         cut(&mut self.flags);
         cut(&mut self.pairs);
         cut(&mut self.shift);
-        cut(&mut self.tangential);
-        cut(&mut self.rolling);
         cut(&mut self.entry);
         // Contacts that start touching before the next build take entries beyond the carried
-        // ones: a sixteenth more room now, so that the first of them does not double the array.
+        // ones: a sixteenth more room now, so that the first of them does not double the arrays.
         cut(&mut self.out);
         self.out.reserve_exact(self.out.len() / 16);
+        cut(&mut self.tangential);
+        self.tangential.reserve_exact(self.tangential.len() / 16);
+        cut(&mut self.rolling);
+        self.rolling.reserve_exact(self.rolling.len() / 16);
         cut(&mut self.free);
         cut(&mut self.wall_start);
         cut(&mut self.wall);
@@ -636,11 +640,18 @@ impl Contacts {
         let e = match self.free.pop() {
             Some(e) => e,
             None => {
-                let e = self.out.len();
-                if e == self.out.capacity() {
-                    self.out.reserve_exact(e / 16 + 16);
+                fn grow<T>(v: &mut Vec<T>, x: T) {
+                    if v.len() == v.capacity() {
+                        v.reserve_exact(v.len() / 16 + 16);
+                    }
+                    v.push(x);
                 }
-                self.out.push(SlotOut::default());
+                let e = self.out.len();
+                grow(&mut self.out, SlotOut::default());
+                grow(&mut self.tangential, V3::zeros());
+                if self.spring {
+                    grow(&mut self.rolling, V3::zeros());
+                }
                 e as u32
             }
         };
@@ -656,13 +667,14 @@ impl Contacts {
         self.entry[s] = 0;
     }
 
-    /// Slot `s`'s history (the rolling spring zero without `spring`).
+    /// Slot `s`'s history (the rolling spring zero without `spring`; zeros while apart).
     #[inline(always)]
     pub fn history(&self, s: usize) -> History {
+        let e = self.entry[s] as usize;
         History {
-            tangential: self.tangential[s],
+            tangential: self.tangential[e],
             rolling: if self.spring {
-                self.rolling[s]
+                self.rolling[e]
             } else {
                 V3::zeros()
             },
@@ -670,12 +682,14 @@ impl Contacts {
     }
 
     /// Stores slot `s`'s history (the rolling spring only with `spring`: without, every law
-    /// leaves it zero).
+    /// leaves it zero). Only a touching slot has a history (`start` first).
     #[inline(always)]
     pub fn set_history(&mut self, s: usize, h: &History) {
-        self.tangential[s] = h.tangential;
+        let e = self.entry[s] as usize;
+        debug_assert_ne!(e, 0, "slot {s} does not touch");
+        self.tangential[e] = h.tangential;
         if self.spring {
-            self.rolling[s] = h.rolling;
+            self.rolling[e] = h.rolling;
         }
     }
 
