@@ -288,10 +288,11 @@ fn separation<const PERIODIC: bool>(c: &Contacts, p: &Particles, s: usize) -> (V
 }
 
 /// The first pass: every slot's distance test, in slot order. A slot that stops touching
-/// forgets its history and leaves zeros (so the gather can add every listed slot without
-/// asking which are in contact); one that starts touching starts without history. The
-/// touching slots go to `c.touching`, written without a branch on the test (whether a slot
-/// touches is a coin flip the branch predictor cannot learn; a change of state is rare).
+/// forgets its history and gives its result entry back, reading entry 0's zeros from then on
+/// (so the gather can add every listed slot without asking which are in contact); one that
+/// starts touching takes an entry and starts without history. The touching slots go to
+/// `c.touching`, written without a branch on the test (whether a slot touches is a coin flip
+/// the branch predictor cannot learn; a change of state is rare).
 #[inline(always)]
 fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
     let n = c.pairs.len();
@@ -304,12 +305,12 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
         // Negated so that a NaN distance counts as touching, as in `pairs_scalar`.
         #[allow(clippy::neg_cmp_op_on_partial_ord)]
         let touches = !(d2 >= rsum * rsum);
-        if touches != c.active[s] {
-            c.active[s] = touches;
+        if touches != c.is_active(s) {
             if touches {
+                c.start(s);
                 c.set_history(s, &History::default());
             } else {
-                c.out[s] = SlotOut::default();
+                c.stop(s);
             }
         }
         touching[count] = s as u32;
@@ -331,15 +332,14 @@ fn pairs_scalar<R: Rolling, T: Tangential, const PERIODIC: bool>(
     for s in 0..c.pairs.len() {
         let (d, d2, rsum) = separation::<PERIODIC>(c, p, s);
         if d2 >= rsum * rsum {
-            if c.active[s] {
-                c.active[s] = false;
-                c.out[s] = SlotOut::default();
+            if c.is_active(s) {
+                c.stop(s);
             }
             continue;
         }
-        if !c.active[s] {
+        if !c.is_active(s) {
+            c.start(s);
             c.set_history(s, &History::default());
-            c.active[s] = true;
         }
         contacts += 1;
         deep = deep.max(pair_scalar::<R, T>(c, p, table, s, &d, d2, dt));
@@ -425,7 +425,7 @@ fn pair_scalar<R: Rolling, T: Tangential>(
     let mut hist = c.history(s);
     let out = hertz_mindlin::<R, T>(params, &input, &mut hist, dt);
     c.set_history(s, &hist);
-    c.out[s] = if T::ACTIVE {
+    c.out[c.entry[s] as usize] = if T::ACTIVE {
         let nxft = n.cross(&out.f_t);
         SlotOut {
             f: out.force,
@@ -516,17 +516,19 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     } else {
         PairLanes::gather(std::array::from_fn(|l| table.get(mat[l].0, mat[l].1)))
     };
+    // Each touching slot's entry: its spring and, after the kernel, its result.
+    let e: [usize; N] = std::array::from_fn(|l| c.entry[slots[l]] as usize);
     let mut hist = HistoryLanes {
         tangential: V3L {
-            x: lanes(|l| c.tangential[slots[l]].x),
-            y: lanes(|l| c.tangential[slots[l]].y),
-            z: lanes(|l| c.tangential[slots[l]].z),
+            x: lanes(|l| c.tangential[e[l]].x),
+            y: lanes(|l| c.tangential[e[l]].y),
+            z: lanes(|l| c.tangential[e[l]].z),
         },
         rolling: if c.spring {
             V3L {
-                x: lanes(|l| c.rolling[slots[l]].x),
-                y: lanes(|l| c.rolling[slots[l]].y),
-                z: lanes(|l| c.rolling[slots[l]].z),
+                x: lanes(|l| c.rolling[e[l]].x),
+                y: lanes(|l| c.rolling[e[l]].y),
+                z: lanes(|l| c.rolling[e[l]].z),
             }
         } else {
             V3L::zeros()
@@ -540,15 +542,15 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
         (out.m_roll, -out.m_roll)
     };
     for l in 0..N {
-        let s = slots[l];
-        c.out[s] = SlotOut {
+        let e = e[l];
+        c.out[e] = SlotOut {
             f: out.force.lane(l),
             t_lo: t_lo.lane(l),
             t_hi: t_hi.lane(l),
         };
-        c.tangential[s] = hist.tangential.lane(l);
+        c.tangential[e] = hist.tangential.lane(l);
         if c.spring {
-            c.rolling[s] = hist.rolling.lane(l);
+            c.rolling[e] = hist.rolling.lane(l);
         }
     }
     0.5 * rsum - dist
@@ -575,11 +577,12 @@ fn gather_and_walls<R: Rolling, T: Tangential>(
     for i in 0..p.n_owned {
         let mut f = V3::zeros();
         let mut t = V3::zeros();
-        // Slots of pairs not in contact hold +0.0, and adding +0.0 changes no sum that starts
-        // at +0.0 (x + 0.0 == x for every x but -0.0, and such a sum is never -0.0): the result
-        // is the sum over touching contacts in partner-id order, whatever else the row holds.
+        // Slots of pairs not in contact read entry 0, +0.0, and adding +0.0 changes no sum
+        // that starts at +0.0 (x + 0.0 == x for every x but -0.0, and such a sum is never
+        // -0.0): the result is the sum over touching contacts in partner-id order, whatever
+        // else the row holds.
         for k in c.row_start[i] as usize..c.row_start[i + 1] as usize {
-            let o = &c.out[c.src[k] as usize];
+            let o = &c.out[c.entry[c.src[k] as usize] as usize];
             if c.is_lo(k) {
                 f += o.f;
                 t += o.t_lo;
@@ -640,9 +643,9 @@ fn gather_and_walls<R: Rolling, T: Tangential>(
         p.force[i] = f;
         p.torque[i] = t;
         if let Some((gravity, half_dt)) = kick {
-            let v = p.vel[i] + (f * p.inv_mass[i] + gravity) * half_dt;
+            let v = p.vel[i] + (f * p.inv_mass(i) + gravity) * half_dt;
             p.vel[i] = v;
-            let w = p.omega[i] + t * (p.inv_inertia[i] * half_dt);
+            let w = p.omega[i] + t * (p.inv_inertia(i) * half_dt);
             p.omega[i] = w;
             let (v2, w2) = (v.norm_squared(), w.norm_squared() * ri * ri);
             let s2 = v2 + w2;
@@ -731,20 +734,29 @@ mod tests {
         // Some slots carry history (a long spring slides), some start new.
         for s in 0..c.pairs.len() {
             if rng.next_f64() < 0.6 {
-                c.active[s] = true;
+                c.start(s);
                 let scale = if rng.next_f64() < 0.2 { 1e-3 } else { 1e-6 };
-                c.tangential[s] = V3::new(
+                let tangential = V3::new(
                     rng.uniform(-scale, scale),
                     rng.uniform(-scale, scale),
                     rng.uniform(-scale, scale),
                 );
-                if spring {
-                    c.rolling[s] = V3::new(
+                let rolling = if spring {
+                    V3::new(
                         rng.uniform(-1e-6, 1e-6),
                         rng.uniform(-1e-6, 1e-6),
                         rng.uniform(-1e-6, 1e-6),
-                    );
-                }
+                    )
+                } else {
+                    V3::zeros()
+                };
+                c.set_history(
+                    s,
+                    &History {
+                        tangential,
+                        rolling,
+                    },
+                );
             }
         }
         (c, p)
@@ -807,7 +819,11 @@ mod tests {
                 .map(|s| c.history(s))
                 .flat_map(|h| [h.tangential, h.rolling])
                 .collect();
-            let out: Vec<V3> = c.out.iter().flat_map(|o| [o.f, o.t_lo, o.t_hi]).collect();
+            // Per slot (zeros while apart), whatever entry holds it.
+            let out: Vec<V3> = (0..c.pairs.len())
+                .map(|s| c.slot_out(s))
+                .flat_map(|o| [o.f, o.t_lo, o.t_hi])
+                .collect();
             let got = (
                 bits(&p.force),
                 bits(&p.torque),
@@ -815,7 +831,9 @@ mod tests {
                 bits(&p.omega),
                 bits(&hist),
                 bits(&out),
-                c.active.clone(),
+                (0..c.pairs.len())
+                    .map(|s| c.is_active(s))
+                    .collect::<Vec<_>>(),
                 checks,
             );
             match &reference {
