@@ -163,9 +163,26 @@ impl HistoryRows {
     }
     /// New row `k` takes old row `perm[k]` (the same permutation as `Particles::permute_owned`).
     pub fn permute(&self, perm: &[usize]) -> HistoryRows {
-        let mut out = HistoryRows::empty(0);
+        let mut out = HistoryRows {
+            start: Vec::with_capacity(perm.len() + 1),
+            partner: Vec::with_capacity(self.partner.len()),
+            hist: Vec::with_capacity(self.hist.len()),
+            wall_start: Vec::with_capacity(perm.len() + 1),
+            wall: Vec::with_capacity(self.wall.len()),
+            wall_hist: Vec::with_capacity(self.wall_hist.len()),
+        };
+        out.start.push(0);
+        out.wall_start.push(0);
+        // Whole rows copied as slices: no per-row allocation (a million rows at a rebuild).
         for &k in perm {
-            out.push_row(&self.row(k));
+            let (a, b) = (self.start[k] as usize, self.start[k + 1] as usize);
+            out.partner.extend_from_slice(&self.partner[a..b]);
+            out.hist.extend_from_slice(&self.hist[a..b]);
+            out.start.push(out.partner.len() as u32);
+            let (c, d) = (self.wall_start[k] as usize, self.wall_start[k + 1] as usize);
+            out.wall.extend_from_slice(&self.wall[c..d]);
+            out.wall_hist.extend_from_slice(&self.wall_hist[c..d]);
+            out.wall_start.push(out.wall.len() as u32);
         }
         out
     }

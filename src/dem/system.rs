@@ -263,12 +263,16 @@ impl Store {
         let n = self.p.n_owned;
         // Morton order of the cells: neighbours in all three directions stay close in memory,
         // which is what keeps the cost per particle-step flat once the arrays outgrow the caches.
-        let keys: Vec<u64> = self.p.pos[..n]
+        // Sorted as (key, slot) pairs: the slot breaks ties, so the unstable sort gives the
+        // stable order, without looking keys up through the permutation (a cache miss per
+        // comparison at a million particles).
+        let mut keyed: Vec<(u64, u32)> = self.p.pos[..n]
             .iter()
-            .map(|x| morton(grid.coords(x)))
+            .enumerate()
+            .map(|(i, x)| (morton(grid.coords(x)), i as u32))
             .collect();
-        let mut perm: Vec<usize> = (0..n).collect();
-        perm.sort_by_key(|&i| keys[i]);
+        keyed.sort_unstable();
+        let perm: Vec<usize> = keyed.iter().map(|&(_, i)| i as usize).collect();
         self.p.permute_owned(&perm);
         history.permute(&perm)
     }

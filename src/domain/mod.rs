@@ -778,13 +778,23 @@ impl<T: Transport> Domain<T> {
 
     /// Every particle's state, sorted by id (a gather; for output and tests).
     pub fn gather_states(&self) -> Vec<ParticleState> {
-        let mut all: Vec<ParticleState> = self
+        // Sorting small (id, rank, slot) keys and building each state once in that order is
+        // several times cheaper than sorting the states themselves, which at a million
+        // particles are 100 MB moved around at every sample. Ids are unique, so the order is
+        // the same as the stable sort by id.
+        let mut keys: Vec<(u64, u32, u32)> = self
             .ranks
             .iter()
-            .flat_map(|r| (0..r.store.p.n_owned).map(|i| r.store.p.state(i)))
+            .enumerate()
+            .flat_map(|(k, r)| {
+                let p = &r.store.p;
+                (0..p.n_owned).map(move |i| (p.id[i], k as u32, i as u32))
+            })
             .collect();
-        all.sort_by_key(|s| s.id);
-        all
+        keys.sort_unstable();
+        keys.iter()
+            .map(|&(_, k, i)| self.ranks[k as usize].store.p.state(i as usize))
+            .collect()
     }
 
     /// Whether some ranks live in other processes (MPI): then anything global about the
