@@ -295,6 +295,7 @@ enum Cmd {
 }
 
 fn main() {
+    dembal::util::reuse_freed_memory();
     let cli = Cli::parse();
     if matches!(
         cli.cmd,

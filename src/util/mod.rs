@@ -1,6 +1,7 @@
 //! Small shared helpers with no physics in them, which every room may use (the bottom floor:
 //! it imports nothing of the crate): a seeded random generator, the state digest, process
-//! measurements (thread CPU time, peak memory), atomic file writes (`files`), canonical text of
+//! measurements (thread CPU time, peak memory), the binary's allocator setting
+//! (`reuse_freed_memory`), atomic file writes (`files`), canonical text of
 //! values and column names (`text`), progress on stderr (`progress`), the one rule that turns
 //! simulated time into steps (`time`), the one pattern for values chosen by name
 //! (`choice`) and SIGUSR1 as a checkpoint request (`signal`).
@@ -84,6 +85,25 @@ pub fn thread_cpu_time() -> f64 {
         return 0.0;
     }
     ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Keeps freed memory in the process for the next allocation instead of handing it back to
+/// the kernel (glibc; elsewhere nothing). glibc serves a block above its mmap threshold (at
+/// most 32 MB) with a fresh mapping and unmaps it when freed, so every large temporary (the
+/// states gathered in id order at each sample, the metrics' store, a rebuild's new arrays)
+/// is faulted in and zeroed by the kernel page by page again: at a million particles that
+/// was a tenth of a run (README, "Cost per particle-step"), below the threshold nothing.
+/// Blocks then come from the heap, which is not trimmed either, so the memory of the last
+/// sample is there for the next one. Called once at the start of the program, before
+/// anything large is allocated.
+pub fn reuse_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator parameters; an unsupported value is refused (the
+    // return value, ignored: the defaults are then kept, which is only slower).
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, libc::c_int::MAX);
+    }
 }
 
 /// Peak resident memory of this process, in bytes (Linux reports ru_maxrss in KiB).
