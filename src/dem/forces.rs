@@ -643,9 +643,9 @@ fn gather_and_walls<R: Rolling, T: Tangential>(
         p.force[i] = f;
         p.torque[i] = t;
         if let Some((gravity, half_dt)) = kick {
-            let v = p.vel[i] + (f * p.inv_mass(i) + gravity) * half_dt;
+            let v = p.vel[i] + (f * p.inv_mass[i] + gravity) * half_dt;
             p.vel[i] = v;
-            let w = p.omega[i] + t * (p.inv_inertia(i) * half_dt);
+            let w = p.omega[i] + t * (p.inv_inertia[i] * half_dt);
             p.omega[i] = w;
             let (v2, w2) = (v.norm_squared(), w.norm_squared() * ri * ri);
             let s2 = v2 + w2;

@@ -31,10 +31,9 @@ pub fn kick_drift(p: &mut Particles, gravity: V3, half_dt: f64, dt: f64) -> f64 
     let n = p.n_owned;
     let mut m = [0.0f64; 4];
     for k in 0..n {
-        let v = p.vel[k] + (p.force[k] * p.inv_mass(k) + gravity) * half_dt;
+        let v = p.vel[k] + (p.force[k] * p.inv_mass[k] + gravity) * half_dt;
         p.vel[k] = v;
-        let dw = p.torque[k] * (p.inv_inertia(k) * half_dt);
-        p.omega[k] += dw;
+        p.omega[k] += p.torque[k] * (p.inv_inertia[k] * half_dt);
         let x = p.pos[k] + v * dt;
         p.pos[k] = x;
         let d2 = (x - p.ref_pos[k]).norm_squared();

@@ -8,10 +8,8 @@
 //! - ghosts carry: id, pos, vel, omega, radius, mass, material;
 //! - summed back from ghosts: nothing. A contact that crosses ranks is computed on both sides
 //!   from identical inputs, so each rank owns the force on its own particle (no reverse comm).
-//! - local only: force, torque, ref_pos (position at the last neighbour build). 1/m and 1/I
-//!   are not stored: `inv_mass` and `inv_inertia` compute them where the kicks need them,
-//!   with the expression that once filled their arrays, so the bits are those of a stored
-//!   value (16 bytes a particle less for two divisions per particle and half kick).
+//! - local only: force, torque, ref_pos (position at the last neighbour build), and
+//!   inv_mass / inv_inertia (derived from mass and radius wherever the particle lands).
 
 use nalgebra::Vector3;
 
@@ -32,6 +30,9 @@ pub struct Particles {
     pub mass: Vec<f64>,
     pub material: Vec<u16>,
     pub ref_pos: Vec<V3>,
+    /// 1/m and 1/I, derived at insertion so the integrator multiplies instead of dividing.
+    pub inv_mass: Vec<f64>,
+    pub inv_inertia: Vec<f64>,
 }
 
 /// One particle's state, for insertion, migration and tests.
@@ -81,6 +82,9 @@ impl Particles {
         self.mass.push(p.mass);
         self.material.push(p.material);
         self.ref_pos.push(p.pos);
+        self.inv_mass.push(1.0 / p.mass);
+        self.inv_inertia
+            .push(1.0 / (0.4 * p.mass * p.radius * p.radius));
     }
 
     pub fn state(&self, i: usize) -> ParticleState {
@@ -114,6 +118,8 @@ impl Particles {
         self.mass.truncate(n);
         self.material.truncate(n);
         self.ref_pos.truncate(n);
+        self.inv_mass.truncate(n);
+        self.inv_inertia.truncate(n);
     }
 
     /// Reorders the owned particles: new slot `k` takes old slot `perm[k]`. Ghosts must be absent.
@@ -133,6 +139,8 @@ impl Particles {
         apply(&mut self.mass, perm);
         apply(&mut self.material, perm);
         apply(&mut self.ref_pos, perm);
+        apply(&mut self.inv_mass, perm);
+        apply(&mut self.inv_inertia, perm);
         self.n_owned = perm.len();
     }
 
@@ -155,18 +163,6 @@ impl Particles {
         0.4 * self.mass[i] * self.radius[i] * self.radius[i]
     }
 
-    /// 1/m, what the kicks multiply a force by.
-    #[inline(always)]
-    pub fn inv_mass(&self, i: usize) -> f64 {
-        1.0 / self.mass[i]
-    }
-
-    /// 1/I, what the kicks multiply a torque by.
-    #[inline(always)]
-    pub fn inv_inertia(&self, i: usize) -> f64 {
-        1.0 / self.inertia(i)
-    }
-
     /// Each particle array's bytes (`dem::memory`).
     pub fn memory(&self) -> Vec<Part> {
         vec![
@@ -180,6 +176,8 @@ impl Particles {
             part("particles.mass", &self.mass),
             part("particles.material", &self.material),
             part("particles.ref_pos", &self.ref_pos),
+            part("particles.inv_mass", &self.inv_mass),
+            part("particles.inv_inertia", &self.inv_inertia),
         ]
     }
 
