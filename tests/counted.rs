@@ -157,24 +157,12 @@ fn replayed_configurations_match_their_live_runs() {
                 "balance.threshold=0.3",
             ]);
             let label = format!("{p} {scheme} R={ranks} {weight}");
-            let live = sim::run(&bed_scene(&s), &quiet()).expect("live").summary;
-            let scene = dembal::replay::scene_of(&t, "bed.trace", &s).expect("replay scene");
-            let rep = dembal::replay::replay(&t, &scene.balance, &model)
-                .expect("replay")
-                .summary;
-            let err = (rep.counted_parallel_s / live.counted_parallel_s - 1.0).abs();
-            worst = worst.max(err);
             // 2 % here, where packing-quick's 3 000 particles replay within 0.25 %: on this
             // 700-particle bed, rebalanced every 200 steps, the neighbour builds are a large
             // share and a rebalance shifts the live run's builds against the recorded ones
             // (replay keeps the recorded schedule: see replay's module doc).
-            assert!(
-                err < 0.02,
-                "{label}: replayed {} against live {} s",
-                rep.counted_parallel_s,
-                live.counted_parallel_s
-            );
-            assert_eq!(rep.lb_count, live.lb_count, "{label}: rebalances");
+            let (live, rep, err) = replay_against_live(&t, &s, bed_scene, &model, &label);
+            worst = worst.max(err);
             // Migration is replayed from the cells particles moved between since the
             // recorded run's last build, where a live run counts from its own last build
             // (a rebalance moves that): a few particles apart on this 700-particle bed,
@@ -198,6 +186,32 @@ fn replayed_configurations_match_their_live_runs() {
         100.0 * worst,
         100.0 * worst_migration
     );
+}
+
+/// The live run of `scene` with the settings `s` and the replay of the same settings on `t`:
+/// the counted time within 2 % and the same rebalances (asserted); returns both summaries and
+/// the counted time's relative error.
+fn replay_against_live(
+    t: &dembal::trace::Trace,
+    s: &[String],
+    scene: impl Fn(&[String]) -> dembal::config::Scene,
+    model: &CostModel,
+    label: &str,
+) -> (sim::RunSummary, dembal::replay::ReplaySummary, f64) {
+    let live = sim::run(&scene(s), &quiet()).expect("live").summary;
+    let sc = dembal::replay::scene_of(t, "bed.trace", s).expect("replay scene");
+    let rep = dembal::replay::replay(t, &sc.balance, model)
+        .expect("replay")
+        .summary;
+    let err = (rep.counted_parallel_s / live.counted_parallel_s - 1.0).abs();
+    assert!(
+        err < 0.02,
+        "{label}: replayed {} against live {} s",
+        rep.counted_parallel_s,
+        live.counted_parallel_s
+    );
+    assert_eq!(rep.lb_count, live.lb_count, "{label}: rebalances");
+    (live, rep, err)
 }
 
 /// The periodic bed (`periodic::periodic_bed`, periodic along x and y).
@@ -230,21 +244,7 @@ fn replays_of_a_periodic_bed_see_the_ghosts_across_its_faces() {
                 "balance.threshold=0.3",
             ]);
             let label = format!("{p} {scheme} R={ranks}");
-            let live = sim::run(&periodic_bed_scene(&s), &quiet())
-                .expect("live")
-                .summary;
-            let scene = dembal::replay::scene_of(&t, "bed.trace", &s).expect("replay scene");
-            let rep = dembal::replay::replay(&t, &scene.balance, &model)
-                .expect("replay")
-                .summary;
-            let err = (rep.counted_parallel_s / live.counted_parallel_s - 1.0).abs();
-            assert!(
-                err < 0.02,
-                "{label}: replayed {} against live {} s",
-                rep.counted_parallel_s,
-                live.counted_parallel_s
-            );
-            assert_eq!(rep.lb_count, live.lb_count, "{label}: rebalances");
+            replay_against_live(&t, &s, periodic_bed_scene, &model, &label);
         }
     }
 }

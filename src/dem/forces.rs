@@ -308,7 +308,6 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
         if touches != c.is_active(s) {
             if touches {
                 c.start(s);
-                c.set_history(s, &History::default());
             } else {
                 c.stop(s);
             }
@@ -339,7 +338,6 @@ fn pairs_scalar<R: Rolling, T: Tangential, const PERIODIC: bool>(
         }
         if !c.is_active(s) {
             c.start(s);
-            c.set_history(s, &History::default());
         }
         contacts += 1;
         deep = deep.max(pair_scalar::<R, T>(c, p, table, s, &d, d2, dt));

@@ -7,7 +7,7 @@
 /// One structure's bytes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Part {
-    /// `owner.field`, e.g. `contacts.hist`.
+    /// `owner.field`, e.g. `contacts.tangential`.
     pub name: &'static str,
     /// Capacity times element size.
     pub bytes: usize,

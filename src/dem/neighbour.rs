@@ -648,14 +648,26 @@ impl Contacts {
         self.out[self.entry[s] as usize]
     }
 
-    /// Slot `s` starts touching: it takes an entry, a given-back one first. The array grows
-    /// by a sixteenth when full, not by doubling: it holds the contacts of one build, and on a
-    /// settled bed a build's contacts change little.
+    /// Slot `s` starts touching, without history: it takes an entry, a given-back one first
+    /// (its springs zeroed; its result is overwritten in the same force pass). The arrays grow
+    /// by a sixteenth when full, not by doubling: they hold the contacts of one build, and on
+    /// a settled bed a build's contacts change little.
     #[inline]
     pub fn start(&mut self, s: usize) {
         debug_assert_eq!(self.entry[s], 0, "slot {s} already touches");
         let e = match self.free.pop() {
-            Some(e) => e,
+            Some(e) => {
+                let i = e as usize;
+                let zero = History::default();
+                set_springs_at(
+                    &mut self.tangential,
+                    &mut self.rolling,
+                    self.spring,
+                    i,
+                    &zero,
+                );
+                e
+            }
             None => {
                 fn grow<T>(v: &mut Vec<T>, x: T) {
                     if v.len() == v.capacity() {
@@ -687,15 +699,12 @@ impl Contacts {
     /// Slot `s`'s history (the rolling spring zero without `spring`; zeros while apart).
     #[inline(always)]
     pub fn history(&self, s: usize) -> History {
-        let e = self.entry[s] as usize;
-        History {
-            tangential: self.tangential[e],
-            rolling: if self.spring {
-                self.rolling[e]
-            } else {
-                V3::zeros()
-            },
-        }
+        springs_at(
+            &self.tangential,
+            &self.rolling,
+            self.spring,
+            self.entry[s] as usize,
+        )
     }
 
     /// Stores slot `s`'s history (the rolling spring only with `spring`: without, every law
@@ -704,35 +713,46 @@ impl Contacts {
     pub fn set_history(&mut self, s: usize, h: &History) {
         let e = self.entry[s] as usize;
         debug_assert_ne!(e, 0, "slot {s} does not touch");
-        self.tangential[e] = h.tangential;
-        if self.spring {
-            self.rolling[e] = h.rolling;
-        }
+        set_springs_at(&mut self.tangential, &mut self.rolling, self.spring, e, h);
     }
 
     /// Wall candidate `k`'s history, as `history`.
     #[inline(always)]
     pub fn wall_history(&self, k: usize) -> History {
-        History {
-            tangential: self.wall_tangential[k],
-            rolling: if self.spring {
-                self.wall_rolling[k]
-            } else {
-                V3::zeros()
-            },
-        }
+        springs_at(&self.wall_tangential, &self.wall_rolling, self.spring, k)
     }
 
     /// Stores wall candidate `k`'s history, as `set_history`.
     #[inline(always)]
     pub fn set_wall_history(&mut self, k: usize, h: &History) {
-        self.wall_tangential[k] = h.tangential;
-        if self.spring {
-            self.wall_rolling[k] = h.rolling;
-        }
+        set_springs_at(
+            &mut self.wall_tangential,
+            &mut self.wall_rolling,
+            self.spring,
+            k,
+            h,
+        );
     }
 
     pub fn is_lo(&self, k: usize) -> bool {
         self.flags[k] & IS_LO != 0
+    }
+}
+
+/// The history at `i` of a pair of spring arrays (tangential, and rolling only with `spring`).
+#[inline(always)]
+fn springs_at(tangential: &[V3], rolling: &[V3], spring: bool, i: usize) -> History {
+    History {
+        tangential: tangential[i],
+        rolling: if spring { rolling[i] } else { V3::zeros() },
+    }
+}
+
+/// Stores `h` at `i` of a pair of spring arrays, as `springs_at` reads it.
+#[inline(always)]
+fn set_springs_at(tangential: &mut [V3], rolling: &mut [V3], spring: bool, i: usize, h: &History) {
+    tangential[i] = h.tangential;
+    if spring {
+        rolling[i] = h.rolling;
     }
 }

@@ -473,12 +473,12 @@ impl<T: Transport> Domain<T> {
     /// work per background cell and cell pair. In-process only: under MPI the intervals
     /// would have to be gathered (not done; `sim` refuses it).
     pub fn trace_on(&mut self) {
-        let (grid, per) = (&self.decomp.grid, self.decomp.periodic.as_ref());
+        let grid = &self.decomp.grid;
         let mut scratch = crate::trace::Interval::default();
         for r in &mut self.ranks {
             r.trace_on();
             // The lists of now (built before the first step) are the ones the next steps use.
-            r.trace_rebuilt(grid, per, &mut scratch);
+            r.trace_rebuilt(grid, &mut scratch);
         }
         self.trace = Some(crate::trace::Interval {
             first: self.step + 1,
@@ -494,9 +494,9 @@ impl<T: Transport> Domain<T> {
     /// Ends the trace's current interval at this step and starts the next one.
     pub fn trace_close(&mut self) -> Option<crate::trace::Interval> {
         let mut iv = self.trace.take()?;
-        let (grid, per) = (&self.decomp.grid, self.decomp.periodic.as_ref());
+        let grid = &self.decomp.grid;
         for r in &mut self.ranks {
-            r.trace_close(grid, per, &mut iv);
+            r.trace_close(grid, &mut iv);
         }
         iv.last = self.step;
         iv.time = self.time;
@@ -553,13 +553,13 @@ impl<T: Transport> Domain<T> {
             }
         }));
         if let Some(iv) = self.trace.as_mut() {
-            let (grid, per) = (&self.decomp.grid, self.decomp.periodic.as_ref());
+            let grid = &self.decomp.grid;
             if built {
                 iv.builds.push(self.step);
             }
             for r in &mut self.ranks {
                 if built {
-                    r.trace_rebuilt(grid, per, iv);
+                    r.trace_rebuilt(grid, iv);
                 }
                 r.trace_count_step();
             }

@@ -8,7 +8,6 @@ use super::wire::{Reader, Writer};
 use super::Decomposition;
 use crate::dem::forces::ForceStats;
 use crate::dem::neighbour::{BuildStats, CellGrid, HistoryRows, ParticleHistory};
-use crate::dem::periodic::Periodic;
 use crate::dem::walls::WallFrame;
 use crate::dem::V3;
 use crate::dem::{Physics, Store};
@@ -568,18 +567,13 @@ impl Rank {
 
     /// After a build: maps the new lists to cells and cell pairs and books what the build
     /// binned and listed.
-    pub(super) fn trace_rebuilt(
-        &mut self,
-        grid: &CellGrid,
-        periodic: Option<&Periodic>,
-        iv: &mut crate::trace::Interval,
-    ) {
+    pub(super) fn trace_rebuilt(&mut self, grid: &CellGrid, iv: &mut crate::trace::Interval) {
         self.trace_flush(iv);
         let Some(t) = self.trace.as_mut() else { return };
         let p = &self.store.p;
         let n = p.n_owned;
         let global: Vec<u32> = (0..p.len())
-            .map(|i| wrapped_cell(grid, periodic, &p.pos[i]))
+            .map(|i| grid.cell_of(&p.pos[i]) as u32)
             .collect();
         let mut cells: Vec<u32> = global[..n].to_vec();
         cells.sort_unstable();
@@ -668,17 +662,12 @@ impl Rank {
 
     /// Closes an interval: flushes, and books the particles per cell now and the moves
     /// since the last build.
-    pub(super) fn trace_close(
-        &mut self,
-        grid: &CellGrid,
-        periodic: Option<&Periodic>,
-        iv: &mut crate::trace::Interval,
-    ) {
+    pub(super) fn trace_close(&mut self, grid: &CellGrid, iv: &mut crate::trace::Interval) {
         self.trace_flush(iv);
         let Some(t) = self.trace.as_ref() else { return };
         let p = &self.store.p;
         for (i, &lc) in t.pcell.iter().enumerate() {
-            let now = wrapped_cell(grid, periodic, &p.pos[i]);
+            let now = grid.cell_of(&p.pos[i]) as u32;
             iv.cells.entry(now).or_default().now += 1;
             let then = t.cells[lc as usize];
             if now != then {
@@ -686,14 +675,4 @@ impl Rank {
             }
         }
     }
-}
-
-/// The background cell of `x` once wrapped into the box along the periodic axes (a
-/// particle that crossed a face since the last build is wrapped only at the next).
-fn wrapped_cell(grid: &CellGrid, periodic: Option<&Periodic>, x: &V3) -> u32 {
-    let mut y = *x;
-    if let Some(per) = periodic {
-        per.wrap(&mut y);
-    }
-    grid.cell_of(&y) as u32
 }

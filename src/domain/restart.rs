@@ -217,11 +217,11 @@ impl<T: Transport> Domain<T> {
         // The ghost requests, applied at the next step's kinematics packing as after any build.
         self.exchange();
         if let Some(iv) = &st.trace {
-            let (grid, per) = (&self.decomp.grid, self.decomp.periodic.as_ref());
+            let grid = &self.decomp.grid;
             let mut scratch = crate::trace::Interval::default();
             for r in &mut self.ranks {
                 r.trace_on();
-                r.trace_rebuilt(grid, per, &mut scratch);
+                r.trace_rebuilt(grid, &mut scratch);
             }
             self.trace = Some(iv.clone());
         }

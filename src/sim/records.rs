@@ -7,6 +7,7 @@ use super::ledger::Interval;
 use super::Simulation;
 use crate::balance::{imbalance, rank_loads};
 use crate::cases::{self, Metrics};
+use crate::dem::memory::Part;
 use crate::dem::neighbour::HistoryRows;
 use crate::dem::Store;
 use crate::domain::Transport;
@@ -54,7 +55,7 @@ pub struct StepRecord {
 /// One structure's bytes per particle in the summary (`RunSummary::memory`).
 #[derive(Clone, Debug, Serialize)]
 pub struct MemoryShare {
-    /// `owner.field`, e.g. `contacts.hist`.
+    /// `owner.field`, e.g. `contacts.tangential`.
     pub structure: String,
     /// Capacity bytes over the particle count.
     pub bytes_per_particle: f64,
@@ -279,18 +280,16 @@ impl<T: Transport> Simulation<'_, T> {
         let names: Vec<&str> = per_rank
             .first()
             .map_or(Vec::new(), |m| m.iter().map(|p| p.name).collect());
-        let bytes: Vec<f64> = (0..names.len())
-            .map(|k| {
-                let v: Vec<f64> = per_rank.iter().map(|m| m[k].bytes as f64).collect();
-                self.dom.transport.sum(&v)
-            })
-            .collect();
-        let used: Vec<f64> = (0..names.len())
-            .map(|k| {
-                let v: Vec<f64> = per_rank.iter().map(|m| m[k].used as f64).collect();
-                self.dom.transport.sum(&v)
-            })
-            .collect();
+        let transport = &mut self.dom.transport;
+        let mut summed = |of: fn(&Part) -> usize| -> Vec<f64> {
+            (0..names.len())
+                .map(|k| {
+                    let v: Vec<f64> = per_rank.iter().map(|m| of(&m[k]) as f64).collect();
+                    transport.sum(&v)
+                })
+                .collect()
+        };
+        let (bytes, used) = (summed(|p| p.bytes), summed(|p| p.used));
         let total: f64 = bytes.iter().sum::<f64>().max(1.0);
         names
             .iter()
