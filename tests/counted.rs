@@ -75,7 +75,7 @@ fn the_memory_parts_add_up_to_the_bytes_per_particle() {
     for name in [
         "particles.pos",
         "contacts.tangential",
-        "contacts.out",
+        "contacts.entry",
         "contacts.nbr",
     ] {
         let m = sum.memory.iter().find(|m| m.structure == name);

@@ -191,6 +191,7 @@ fn vtu_frames_read_back_with_their_values() {
         let f = k as f64;
         let st = ParticleState {
             id: 7 * k + 3,
+            key: dembal::dem::NO_KEY,
             pos: V3::new(f * 1e-3, -f * 2.5e-4, 1.0 / (f + 1.0)),
             vel: V3::new(f.sin(), f.cos(), -0.5),
             omega: V3::new(1e3 * f, 0.0, -f.sqrt()),

@@ -591,13 +591,14 @@ fn assert_lists_are_minimum_image(dom: &Domain, what: &str) -> usize {
         let code = |j: usize| j.checked_sub(n_owned).map_or(13, |g| r.store.images[g]);
         for i in 0..n_owned {
             let row = c.row_start[i] as usize..c.row_start[i + 1] as usize;
-            let ids: Vec<u64> = c.nbr[row.clone()]
+            // Rows run in the order of the force sums: partner key, then id.
+            let order: Vec<(u64, u64)> = c.nbr[row.clone()]
                 .iter()
-                .map(|&j| p.id[j as usize])
+                .map(|&j| (p.key[j as usize], p.id[j as usize]))
                 .collect();
             assert!(
-                ids.windows(2).all(|w| w[0] < w[1]),
-                "{what}: row of {} not strictly by partner id: {ids:?}",
+                order.windows(2).all(|w| w[0] < w[1]),
+                "{what}: row of {} not strictly by partner order: {order:?}",
                 p.id[i]
             );
             for k in row {

@@ -723,6 +723,7 @@ fn a_rank_picture_draws_each_rank_where_its_particles_are() {
     let path = tmp.path().join("ranks.png");
     let st = |id: u64, x: f64, y: f64| ParticleState {
         id,
+        key: dembal::dem::NO_KEY,
         pos: V3::new(x, y, 0.0),
         vel: V3::zeros(),
         omega: V3::zeros(),

@@ -295,6 +295,50 @@ fn a_checkpoint_of_another_code_version_is_refused_unless_forced() {
     assert_eq!(end_of(&mut sim), end);
 }
 
+#[test]
+fn a_checkpoint_of_the_format_before_order_keys_still_restarts() {
+    let sc = packing(&balance_sets(
+        2, "rcb", "linear", "frequent", 0.002, 0.0, 0.0,
+    ));
+    let dir = tempfile::tempdir().unwrap();
+    let (_, files) = through(&sc, &[1500], dir.path());
+    // The older body is this one without its last field, the keys: written with none (one
+    // byte, the empty list's length), that byte cut, and the older format number.
+    let mut ck = checkpoint::read(&files[0]).unwrap();
+    assert_eq!(ck.body.keys.len(), ck.body.domain.particles.len());
+    assert!(ck.body.keys.iter().all(|&k| k != dembal::dem::NO_KEY));
+    ck.body.keys.clear();
+    let mut bytes = checkpoint::encode(&ck);
+    assert_eq!(
+        bytes.pop(),
+        Some(0),
+        "an empty list of keys is one zero byte"
+    );
+    bytes[8..12].copy_from_slice(&checkpoint::FORMAT_WITHOUT_KEYS.to_le_bytes());
+    let old = dir.path().join("format-1.ckpt");
+    std::fs::write(&old, &bytes).unwrap();
+    let back = checkpoint::load_for(&old, &sc, false).expect("the older format reads");
+    assert!(back
+        .body
+        .domain
+        .particles
+        .iter()
+        .all(|p| p.key == dembal::dem::NO_KEY));
+    let mut sim = Simulation::from_checkpoint(&sc, InProcess::new(2), 1, &back).unwrap();
+    // The restart's sort gave every particle a key; the run goes on to its end.
+    for r in &sim.dom.ranks {
+        assert!(r.store.p.key.iter().all(|&k| k != dembal::dem::NO_KEY));
+    }
+    let at_restart = back.body.domain.particles.len();
+    for _ in sim.dom.step..steps_in(sc.end_time, sc.phys.dt) {
+        sim.step().unwrap();
+    }
+    assert!(
+        sim.dom.all_states().len() > at_restart,
+        "the later batches are inserted"
+    );
+}
+
 /// The fields of a sampled step that are not measured seconds.
 fn record_key(r: &StepRecord) -> String {
     format!(

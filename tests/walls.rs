@@ -641,6 +641,7 @@ fn lattice(lo: V3, hi: V3, r: f64, keep: impl Fn(V3) -> Option<u16>) -> dembal::
                 if let Some(material) = keep(x) {
                     p.push_owned(&dembal::dem::ParticleState {
                         id,
+                        key: dembal::dem::NO_KEY,
                         pos: x,
                         vel: V3::zeros(),
                         omega: V3::zeros(),

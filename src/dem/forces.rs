@@ -1,12 +1,13 @@
-//! The force stage: every listed pair computed once into its slot, then every owned particle
-//! sums its slots in partner-id order and adds its wall contacts in wall order. Summing in a
-//! fixed order is what makes R ranks bit-identical to one.
+//! The force stage: every listed pair computed once, in slot order, and added to both its
+//! particles as it is computed; then every owned particle adds its wall contacts in wall
+//! order. The slots run in the order of the sums (`dem::order`), so each particle's sum runs
+//! in its partners' order: that fixed order is what makes R ranks bit-identical to one.
 //!
 //! The pair pass tests every slot's distance in slot order and lists the touching ones; then
 //! the list goes N at a time through the lane kernel (`contact::hertz_mindlin_lanes`, N
 //! contacts at once in vector registers), the fewer than N left at the end through the
-//! scalar `hertz_mindlin`. Both give the same bits per contact, so which contacts share a pass
-//! changes nothing. `PairKernel` is the choice of N and instruction set, made once per
+//! scalar `hertz_mindlin`, and each result is added lane by lane, in slot order. Both kernels
+//! give the same bits per contact, so which contacts share a pass changes nothing. `PairKernel` is the choice of N and instruction set, made once per
 //! process from what the CPU offers (`DEMBAL_PAIR_KERNEL` overrides it, for measuring).
 
 use std::sync::OnceLock;
@@ -18,7 +19,7 @@ use super::contact::{
 use super::integrate::KickCheck;
 use super::lanes::{Lanes, V3L};
 use super::material::PairTable;
-use super::neighbour::{Contacts, SlotOut};
+use super::neighbour::Contacts;
 use super::particles::{Particles, V3};
 use super::walls::{Wall, WallFrame};
 
@@ -162,6 +163,9 @@ pub fn compute_using<R: Rolling, T: Tangential>(
     dt: f64,
     kick: Option<(V3, f64)>,
 ) -> (ForceStats, Option<KickCheck>) {
+    // The pair pass adds into every particle's force and torque (a ghost's are scratch).
+    p.force.fill(V3::zeros());
+    p.torque.fill(V3::zeros());
     let (contacts, deep) = if c.shift.is_empty() {
         pair_pass::<R, T, false>(kernel, c, p, table, dt)
     } else {
@@ -174,21 +178,21 @@ pub fn compute_using<R: Rolling, T: Tangential>(
     };
     let args = (c, p, table, walls, frames, dt, kick, stats, deep);
     match kernel {
-        PairKernel::Scalar | PairKernel::Lanes4 => gather::<R, T>(args),
+        PairKernel::Scalar | PairKernel::Lanes4 => walls_kick::<R, T>(args),
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `pair_pass` asserted that the CPU has AVX2.
-        PairKernel::Avx2 => unsafe { gather_avx2::<R, T>(args) },
+        PairKernel::Avx2 => unsafe { walls_kick_avx2::<R, T>(args) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `pair_pass` asserted that the CPU has AVX-512F.
-        PairKernel::Avx512 => unsafe { gather_avx512::<R, T>(args) },
+        PairKernel::Avx512 => unsafe { walls_kick_avx512::<R, T>(args) },
         #[cfg(not(target_arch = "x86_64"))]
         PairKernel::Avx2 | PairKernel::Avx512 => unreachable!("checked by available"),
     }
 }
 
-/// What the gather needs: the stores, the laws' inputs, the kick, and the pair pass's
+/// What the wall pass and the kick need: the stores, the laws' inputs, the kick, and the pair pass's
 /// figures.
-type GatherArgs<'a> = (
+type WallArgs<'a> = (
     &'a mut Contacts,
     &'a mut Particles,
     &'a PairTable,
@@ -200,22 +204,22 @@ type GatherArgs<'a> = (
     f64,
 );
 
-fn gather<R: Rolling, T: Tangential>(a: GatherArgs) -> (ForceStats, Option<KickCheck>) {
-    gather_and_walls::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
+fn walls_kick<R: Rolling, T: Tangential>(a: WallArgs) -> (ForceStats, Option<KickCheck>) {
+    walls_and_kick::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
 }
 
-// The gather and the kick compiled with the pair kernel's instruction set too (the same
+// The wall pass and the kick compiled with the pair kernel's instruction set too (the same
 // operations: three-component sums in wider registers).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn gather_avx2<R: Rolling, T: Tangential>(a: GatherArgs) -> (ForceStats, Option<KickCheck>) {
-    gather_and_walls::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
+fn walls_kick_avx2<R: Rolling, T: Tangential>(a: WallArgs) -> (ForceStats, Option<KickCheck>) {
+    walls_and_kick::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn gather_avx512<R: Rolling, T: Tangential>(a: GatherArgs) -> (ForceStats, Option<KickCheck>) {
-    gather_and_walls::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
+fn walls_kick_avx512<R: Rolling, T: Tangential>(a: WallArgs) -> (ForceStats, Option<KickCheck>) {
+    walls_and_kick::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
 }
 
 /// The pair pass with the kernel given; returns the touching contacts and the deepest
@@ -223,7 +227,7 @@ fn gather_avx512<R: Rolling, T: Tangential>(a: GatherArgs) -> (ForceStats, Optio
 fn pair_pass<R: Rolling, T: Tangential, const PERIODIC: bool>(
     kernel: PairKernel,
     c: &mut Contacts,
-    p: &Particles,
+    p: &mut Particles,
     table: &PairTable,
     dt: f64,
 ) -> (u64, f64) {
@@ -254,7 +258,7 @@ fn pair_pass<R: Rolling, T: Tangential, const PERIODIC: bool>(
 #[target_feature(enable = "avx2")]
 fn pairs_avx2<R: Rolling, T: Tangential, const PERIODIC: bool>(
     c: &mut Contacts,
-    p: &Particles,
+    p: &mut Particles,
     table: &PairTable,
     dt: f64,
 ) -> (u64, f64) {
@@ -265,7 +269,7 @@ fn pairs_avx2<R: Rolling, T: Tangential, const PERIODIC: bool>(
 #[target_feature(enable = "avx512f")]
 fn pairs_avx512<R: Rolling, T: Tangential, const PERIODIC: bool>(
     c: &mut Contacts,
-    p: &Particles,
+    p: &mut Particles,
     table: &PairTable,
     dt: f64,
 ) -> (u64, f64) {
@@ -288,9 +292,8 @@ fn separation<const PERIODIC: bool>(c: &Contacts, p: &Particles, s: usize) -> (V
 }
 
 /// The first pass: every slot's distance test, in slot order. A slot that stops touching
-/// forgets its history and gives its result entry back, reading entry 0's zeros from then on
-/// (so the gather can add every listed slot without asking which are in contact); one that
-/// starts touching takes an entry and starts without history. The touching slots go to
+/// forgets its history and gives its entry back, reading entry 0's zeros from then on; one
+/// that starts touching takes an entry and starts without history. The touching slots go to
 /// `c.touching`, written without a branch on the test (whether a slot touches is a coin flip
 /// the branch predictor cannot learn; a change of state is rare).
 #[inline(always)]
@@ -323,7 +326,7 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
 #[inline(always)]
 fn pairs_scalar<R: Rolling, T: Tangential, const PERIODIC: bool>(
     c: &mut Contacts,
-    p: &Particles,
+    p: &mut Particles,
     table: &PairTable,
     dt: f64,
 ) -> (u64, f64) {
@@ -350,7 +353,7 @@ fn pairs_scalar<R: Rolling, T: Tangential, const PERIODIC: bool>(
 #[inline(always)]
 fn pairs_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     c: &mut Contacts,
-    p: &Particles,
+    p: &mut Particles,
     table: &PairTable,
     dt: f64,
 ) -> (u64, f64) {
@@ -383,7 +386,7 @@ fn pairs_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
 #[allow(clippy::too_many_arguments)]
 fn pair_scalar<R: Rolling, T: Tangential>(
     c: &mut Contacts,
-    p: &Particles,
+    p: &mut Particles,
     table: &PairTable,
     s: usize,
     d: &V3,
@@ -423,20 +426,13 @@ fn pair_scalar<R: Rolling, T: Tangential>(
     let mut hist = c.history(s);
     let out = hertz_mindlin::<R, T>(params, &input, &mut hist, dt);
     c.set_history(s, &hist);
-    c.out[c.entry[s] as usize] = if T::ACTIVE {
+    let (t_lo, t_hi) = if T::ACTIVE {
         let nxft = n.cross(&out.f_t);
-        SlotOut {
-            f: out.force,
-            t_lo: nxft * ra + out.m_roll,
-            t_hi: nxft * rb - out.m_roll,
-        }
+        (nxft * ra + out.m_roll, nxft * rb - out.m_roll)
     } else {
-        SlotOut {
-            f: out.force,
-            t_lo: out.m_roll,
-            t_hi: -out.m_roll,
-        }
+        (out.m_roll, -out.m_roll)
     };
+    add_pair(p, a, b, &out.force, &t_lo, &t_hi);
     0.5 * rsum - dist
 }
 
@@ -457,12 +453,13 @@ fn lanes3<const N: usize>(v: &[V3], ix: &[usize; N]) -> V3L<N> {
 }
 
 /// N touching slots through the lane kernel: `pair_scalar` of each, lane by lane the same
-/// operations (the inputs gathered into lanes, the results scattered back to the slots).
+/// operations (the inputs gathered into lanes, the results added to the particles lane by
+/// lane).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
 fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     c: &mut Contacts,
-    p: &Particles,
+    p: &mut Particles,
     table: &PairTable,
     slots: &[usize; N],
     dt: f64,
@@ -514,7 +511,7 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     } else {
         PairLanes::gather(std::array::from_fn(|l| table.get(mat[l].0, mat[l].1)))
     };
-    // Each touching slot's entry: its spring and, after the kernel, its result.
+    // Each touching slot's entry: its springs.
     let e: [usize; N] = std::array::from_fn(|l| c.entry[slots[l]] as usize);
     let mut hist = HistoryLanes {
         tangential: V3L {
@@ -539,13 +536,17 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     } else {
         (out.m_roll, -out.m_roll)
     };
+    // Lane by lane: the slots' order, which is the order of the sums.
     for l in 0..N {
+        add_pair(
+            p,
+            a[l],
+            b[l],
+            &out.force.lane(l),
+            &t_lo.lane(l),
+            &t_hi.lane(l),
+        );
         let e = e[l];
-        c.out[e] = SlotOut {
-            f: out.force.lane(l),
-            t_lo: t_lo.lane(l),
-            t_hi: t_hi.lane(l),
-        };
         c.tangential[e] = hist.tangential.lane(l);
         if c.spring {
             c.rolling[e] = hist.rolling.lane(l);
@@ -554,10 +555,20 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     0.5 * rsum - dist
 }
 
-/// Every owned particle's ordered sum of its slots, its wall contacts, and the fused kick.
+/// A touching pair's result added to its two particles: the force on the lower-id one `a`
+/// (the other gets its negative) and each one's torque.
+#[inline(always)]
+fn add_pair(p: &mut Particles, a: usize, b: usize, f: &V3, t_lo: &V3, t_hi: &V3) {
+    p.force[a] += f;
+    p.torque[a] += t_lo;
+    p.force[b] -= f;
+    p.torque[b] += t_hi;
+}
+
+/// Every owned particle's wall contacts added to its pair sum, and the fused kick.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn gather_and_walls<R: Rolling, T: Tangential>(
+fn walls_and_kick<R: Rolling, T: Tangential>(
     c: &mut Contacts,
     p: &mut Particles,
     table: &PairTable,
@@ -573,22 +584,9 @@ fn gather_and_walls<R: Rolling, T: Tangential>(
     let mut bad = false;
     let (mut ke, mut mass) = (0.0f64, 0.0f64);
     for i in 0..p.n_owned {
-        let mut f = V3::zeros();
-        let mut t = V3::zeros();
-        // Slots of pairs not in contact read entry 0, +0.0, and adding +0.0 changes no sum
-        // that starts at +0.0 (x + 0.0 == x for every x but -0.0, and such a sum is never
-        // -0.0): the result is the sum over touching contacts in partner-id order, whatever
-        // else the row holds.
-        for k in c.row_start[i] as usize..c.row_start[i + 1] as usize {
-            let o = &c.out[c.entry[c.src[k] as usize] as usize];
-            if c.is_lo(k) {
-                f += o.f;
-                t += o.t_lo;
-            } else {
-                f -= o.f;
-                t += o.t_hi;
-            }
-        }
+        // The pair pass's sum, in the partners' order.
+        let mut f = p.force[i];
+        let mut t = p.torque[i];
         let (ri, mi) = (p.radius[i], p.mass[i]);
         for k in c.wall_start[i] as usize..c.wall_start[i + 1] as usize {
             let w = c.wall[k] as usize;
@@ -670,7 +668,7 @@ fn gather_and_walls<R: Rolling, T: Tangential>(
 #[cfg(test)]
 mod tests {
     //! Every pair kernel this CPU runs against the scalar one on a random dense store: forces,
-    //! torques, kicked velocities, slot results and histories bit for bit, for every rolling
+    //! torques, kicked velocities and histories bit for bit, for every rolling
     //! law (uniform and mixed) and both tangential laws, with and without periodic shifts.
     use super::*;
     use crate::dem::contact::{
@@ -690,6 +688,7 @@ mod tests {
             let r = rng.uniform(0.8e-3, 1.2e-3);
             p.push_owned(&ParticleState {
                 id,
+                key: crate::dem::NO_KEY,
                 pos: V3::new(
                     rng.uniform(0.0, side),
                     rng.uniform(0.0, side),
@@ -817,18 +816,12 @@ mod tests {
                 .map(|s| c.history(s))
                 .flat_map(|h| [h.tangential, h.rolling])
                 .collect();
-            // Per slot (zeros while apart), whatever entry holds it.
-            let out: Vec<V3> = (0..c.pairs.len())
-                .map(|s| c.slot_out(s))
-                .flat_map(|o| [o.f, o.t_lo, o.t_hi])
-                .collect();
             let got = (
                 bits(&p.force),
                 bits(&p.torque),
                 bits(&p.vel),
                 bits(&p.omega),
                 bits(&hist),
-                bits(&out),
                 (0..c.pairs.len())
                     .map(|s| c.is_active(s))
                     .collect::<Vec<_>>(),
@@ -836,7 +829,7 @@ mod tests {
             );
             match &reference {
                 None => {
-                    assert!(got.7[0].0 > 500, "too few contacts: {}", got.7[0].0);
+                    assert!(got.6[0].0 > 500, "too few contacts: {}", got.6[0].0);
                     reference = Some(got);
                 }
                 Some(r) => assert!(

@@ -11,11 +11,12 @@ pub mod lanes;
 pub mod material;
 pub mod memory;
 pub mod neighbour;
+pub mod order;
 pub mod particles;
 pub mod periodic;
 pub mod stability;
 pub mod system;
 pub mod walls;
 
-pub use particles::{ParticleState, Particles, V3};
+pub use particles::{ParticleState, Particles, NO_KEY, V3};
 pub use system::{DemSystem, NumericalError, Physics, Store};

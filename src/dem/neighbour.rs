@@ -1,25 +1,28 @@
 //! Neighbour search and contact history: a cell grid plus Verlet lists with a skin.
 //!
 //! Layout, chosen so forces never depend on where particles sit in memory:
-//! - every owned particle has a row of neighbours (owned or ghost) sorted by partner id;
-//! - each pair is computed once per rank, from the row of its lower-id particle, or from the
-//!   owned particle's row when the partner is a ghost (then the other rank computes the same
-//!   pair from identical inputs, in the same orientation: lower id first);
-//! - the pair's result goes to a slot; a particle sums its slots in row order, so its force is
-//!   a sum in partner-id order, whatever the memory order, the rank count or the list length;
+//! - every owned particle has a row of neighbours (owned or ghost) sorted by the partners'
+//!   place in the order of the force sums (`dem::order`: order key, then id);
+//! - each pair is computed once per rank, oriented lower id first: an owned pair from the row
+//!   of its earlier particle, an owned-ghost pair from the owned particle's row (then the
+//!   other rank computes the same pair from identical inputs, in the same orientation);
+//! - the slots are listed in order of (earlier end, later end), and the force pass adds each
+//!   pair's result to both its particles as it goes, so a particle's force is a sum in its
+//!   partners' order, whatever the memory order, the rank count or the list length;
 //! - only touching pairs are summed, and a pair that stops touching forgets its history, so
 //!   the physics does not depend on which non-touching pairs the list happens to hold;
-//! - only touching pairs hold a result and a history: a slot that touches has an entry
-//!   (`Contacts::entry`) in the result and spring arrays, taken when it starts touching and
-//!   given back when it stops; every apart slot reads entry 0, which holds zeros. On a
-//!   settled bed about two of three listed pairs touch, so the apart third costs 4 bytes
-//!   instead of a 72-byte result and a 24-byte spring (48 with a rolling spring).
+//! - only touching pairs hold a history: a slot that touches has an entry
+//!   (`Contacts::entry`) in the spring arrays, taken when it starts touching and given back
+//!   when it stops; every apart slot reads entry 0, which holds zeros. On a settled bed about
+//!   two of three listed pairs touch, so the apart third costs 4 bytes instead of a 24-byte
+//!   spring (48 with a rolling spring).
 //!
 //! History survives rebuilds and migrations as `HistoryRows`: per owned particle, its active
 //! contacts keyed by partner id (or wall index), exported before a rebuild and merged back in.
 
 use super::contact::History;
 use super::memory::{part, total, Part};
+use super::order;
 use super::particles::{Particles, V3};
 use super::periodic::{Periodic, NO_SHIFT};
 use super::walls::{Wall, WallFrame};
@@ -193,30 +196,17 @@ impl HistoryRows {
     }
 }
 
-/// Flags of a row entry.
-const IS_LO: u8 = 1; // the row's particle has the lower id of the pair
-const GHOST: u8 = 2; // the partner is a ghost
-
-/// A touching pair's result: the force on the lower-id particle (the other gets its negative)
-/// and each particle's torque. Kept together because the gather reads them together: one
-/// place in memory per row entry instead of two.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct SlotOut {
-    pub f: V3,
-    pub t_lo: V3,
-    pub t_hi: V3,
-}
-
 /// The Verlet lists and per-pair slots of one particle store.
 #[derive(Clone, Debug, Default)]
 pub struct Contacts {
-    /// Row of owned slot i: entries row_start[i]..row_start[i+1], sorted by partner id.
+    /// Row of owned slot i: entries row_start[i]..row_start[i+1], sorted by the partners'
+    /// place in the order of the sums (`dem::order::ranks`).
     pub row_start: Vec<u32>,
     pub nbr: Vec<u32>,
     /// Slot of the pair this entry reads.
     pub src: Vec<u32>,
-    pub flags: Vec<u8>,
-    /// Pairs to compute: (lower-id slot, higher-id slot); slot index = position here.
+    /// Pairs to compute: (lower-id slot, higher-id slot); slot index = position here, in
+    /// order of (earlier end, later end) in the order of the sums.
     pub pairs: Vec<(u32, u32)>,
     /// Per slot, the image shift of the higher-id particle relative to the lower-id one
     /// (`dem::periodic`): the force loop takes `d = (x_hi + shift) - x_lo`. Empty without
@@ -231,15 +221,10 @@ pub struct Contacts {
     /// Whether a law of the table keeps a rolling spring (`PairTable::keeps_rolling_spring`):
     /// set by `Store::build` before the lists are built.
     pub spring: bool,
-    /// Per slot, its entry in `out`, `tangential` and `rolling` while it touches (taken when
-    /// it starts, given back when it stops), 0 while apart: entry 0 is never given out and
-    /// holds zeros, so the gather reads every listed slot without asking which touch
-    /// (`is_active`, `slot_out`, `history`).
+    /// Per slot, its entry in `tangential` and `rolling` while it touches (taken when it
+    /// starts, given back when it stops), 0 while apart: entry 0 is never given out and holds
+    /// zeros (`is_active`, `history`).
     pub entry: Vec<u32>,
-    /// Per entry, what its touching pair does to its two particles; entry 0 zeros. An entry
-    /// given back keeps its last result until it is given out again and overwritten in the
-    /// same force pass, before the gather reads it.
-    pub out: Vec<SlotOut>,
     /// Entries given back since the build, taken again first (last in, first out).
     free: Vec<u32>,
     /// Wall candidates of owned slot i: wall_start[i]..wall_start[i+1], sorted by wall index.
@@ -255,7 +240,7 @@ pub struct Contacts {
     /// Scratch for the build, kept to avoid allocating at every rebuild.
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
-    row_scratch: Vec<(u64, u32)>,
+    row_scratch: Vec<(u32, u32)>,
 }
 
 /// Counters of one build, for the work accounting.
@@ -353,9 +338,12 @@ impl Contacts {
             }
         }
 
+        // Every particle's place in the order of the force sums (`dem::order`): rows are
+        // sorted by it and the slots come in it.
+        let rank = order::ranks(p, images.map(|(_, codes)| codes));
+
         self.row_start.clear();
         self.nbr.clear();
-        self.flags.clear();
         self.row_start.push(0);
         let [dx, dy, dz] = grid.dims;
         for (i, g) in global.iter().enumerate().take(n_owned) {
@@ -381,56 +369,96 @@ impl Contacts {
                         stats.pair_checks += 1;
                         let reach = ri + p.radius[j] + skin;
                         if (pos[j] - xi).norm_squared() < reach * reach {
-                            self.row_scratch.push((p.id[j], j as u32));
+                            self.row_scratch.push((rank[j], j as u32));
                         }
                     }
                 }
             }
             self.row_scratch.sort_unstable();
-            for &(idj, j) in &self.row_scratch {
-                debug_assert_ne!(idj, idi, "two particles share id {idi}");
-                let mut f = 0u8;
-                if idi < idj {
-                    f |= IS_LO;
-                }
-                if j as usize >= n_owned {
-                    f |= GHOST;
-                }
+            for &(_, j) in &self.row_scratch {
+                debug_assert_ne!(p.id[j as usize], idi, "two particles share id {idi}");
                 self.nbr.push(j);
-                self.flags.push(f);
             }
             self.row_start.push(self.nbr.len() as u32);
         }
         stats.entries = self.nbr.len() as u64;
 
-        // Slots: one per pair this store computes (lower-id owned row, or owned row vs ghost).
-        self.pairs.clear();
-        self.src.clear();
-        self.src.resize(self.nbr.len(), u32::MAX);
+        // Slots: one per pair this store computes (each owned pair once, each owned-ghost pair
+        // from the owned row), oriented lower id first (the orientation every rank computes
+        // in), and listed in order of (earlier end, later end): a pair comes at the turn of
+        // its earlier particle, after its entries with earlier partners. An owned particle's
+        // turn lists its row's later partners; a ghost's turn, the owned particles after it
+        // whose rows hold it, gathered here first (the rows visited in order, so each
+        // ghost's list comes out in order).
+        let n_ghost = n - n_owned;
+        let mut ghost_start = vec![0u32; n_ghost + 1];
+        let before = |k: usize, i: usize, nbr: &[u32]| rank[nbr[k] as usize] < rank[i];
         for i in 0..n_owned {
             for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
-                let f = self.flags[k];
-                let j = self.nbr[k];
-                if f & GHOST != 0 || f & IS_LO != 0 {
-                    self.src[k] = self.pairs.len() as u32;
-                    if f & IS_LO != 0 {
-                        self.pairs.push((i as u32, j));
-                    } else {
-                        self.pairs.push((j, i as u32));
+                let j = self.nbr[k] as usize;
+                if j >= n_owned && before(k, i, &self.nbr) {
+                    ghost_start[j - n_owned + 1] += 1;
+                }
+            }
+        }
+        for g in 0..n_ghost {
+            ghost_start[g + 1] += ghost_start[g];
+        }
+        // The store's particles in order.
+        let mut at = vec![0u32; n];
+        for (j, &r) in rank.iter().enumerate() {
+            at[r as usize] = j as u32;
+        }
+        let mut ghost_items = vec![(0u32, 0u32); ghost_start[n_ghost] as usize];
+        {
+            let mut fill = ghost_start.clone();
+            for i in at.iter().map(|&x| x as usize).filter(|&x| x < n_owned) {
+                for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
+                    let j = self.nbr[k] as usize;
+                    if j >= n_owned && before(k, i, &self.nbr) {
+                        let g = j - n_owned;
+                        ghost_items[fill[g] as usize] = (k as u32, i as u32);
+                        fill[g] += 1;
                     }
                 }
             }
         }
-        // Entries of the higher-id side of owned-owned pairs read the lower side's slot.
+        self.pairs.clear();
+        self.src.clear();
+        self.src.resize(self.nbr.len(), u32::MAX);
+        for &x in &at {
+            let x = x as usize;
+            let add = |src: &mut [u32], pairs: &mut Vec<(u32, u32)>, k: usize, i: usize| {
+                src[k] = pairs.len() as u32;
+                let j = self.nbr[k];
+                pairs.push(if p.id[i] < p.id[j as usize] {
+                    (i as u32, j)
+                } else {
+                    (j, i as u32)
+                });
+            };
+            if x < n_owned {
+                for k in self.row_start[x] as usize..self.row_start[x + 1] as usize {
+                    if !before(k, x, &self.nbr) {
+                        add(&mut self.src, &mut self.pairs, k, x);
+                    }
+                }
+            } else {
+                let g = x - n_owned;
+                for &(k, i) in &ghost_items[ghost_start[g] as usize..ghost_start[g + 1] as usize] {
+                    add(&mut self.src, &mut self.pairs, k as usize, i as usize);
+                }
+            }
+        }
+        // The later side of an owned pair reads the earlier side's slot.
         for i in 0..n_owned {
             for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
                 if self.src[k] == u32::MAX {
                     let j = self.nbr[k] as usize;
                     let row = &self.nbr[self.row_start[j] as usize..self.row_start[j + 1] as usize];
-                    // Rows are sorted by partner id; find i in j's row by id.
-                    let idi = p.id[i];
+                    // Rows are sorted by place; find i in j's row by its place.
                     let pos = row
-                        .binary_search_by(|&m| p.id[m as usize].cmp(&idi))
+                        .binary_search_by(|&m| rank[m as usize].cmp(&rank[i]))
                         .expect("neighbour lists are symmetric");
                     self.src[k] = self.src[self.row_start[j] as usize + pos];
                 }
@@ -466,34 +494,29 @@ impl Contacts {
             self.rolling.push(V3::zeros());
         }
         // Every slot starts apart, reading entry 0 (zeros); the carried contacts take entries
-        // below, in slot order, so the first force pass after a build reads them in order.
+        // below, in row order (close to slot order).
         self.entry.clear();
         self.entry.resize(np, 0);
-        self.out.clear();
-        self.out.push(SlotOut::default());
         self.free.clear();
 
-        // Merge the carried history into the computing slots (both sorted by partner id).
+        // Merge the carried history into the computing slots (a history row is sorted by
+        // partner id, `export_history`).
         for i in 0..n_owned {
             let (ha, hb) = (history.start[i] as usize, history.start[i + 1] as usize);
             if ha == hb {
                 continue;
             }
-            let mut h = ha;
+            let carried = &history.partner[ha..hb];
             for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
                 let pid = p.id[self.nbr[k] as usize];
-                while h < hb && history.partner[h] < pid {
-                    h += 1;
-                }
-                if h == hb {
-                    break;
-                }
-                if history.partner[h] == pid {
+                if let Ok(h) = carried.binary_search(&pid) {
                     let s = self.src[k] as usize;
-                    let computes = self.flags[k] & (IS_LO | GHOST) != 0;
+                    // The lower-id side's row, or the owned side of a pair with a ghost.
+                    let j = self.nbr[k] as usize;
+                    let computes = p.id[i] < p.id[j] || j >= n_owned;
                     if computes && self.entry[s] == 0 {
                         self.start(s);
-                        self.set_history(s, &history.hist[h]);
+                        self.set_history(s, &history.hist[ha + h]);
                     }
                 }
             }
@@ -556,14 +579,11 @@ impl Contacts {
         cut(&mut self.row_start);
         cut(&mut self.nbr);
         cut(&mut self.src);
-        cut(&mut self.flags);
         cut(&mut self.pairs);
         cut(&mut self.shift);
         cut(&mut self.entry);
         // Contacts that start touching before the next build take entries beyond the carried
         // ones: a sixteenth more room now, so that the first of them does not double the arrays.
-        cut(&mut self.out);
-        self.out.reserve_exact(self.out.len() / 16);
         cut(&mut self.tangential);
         self.tangential.reserve_exact(self.tangential.len() / 16);
         cut(&mut self.rolling);
@@ -585,13 +605,20 @@ impl Contacts {
             // No lists built yet (or the store changed since): nothing is in contact.
             return HistoryRows::empty(p.n_owned);
         }
+        let mut row: Vec<(u64, History)> = Vec::new();
         for i in 0..p.n_owned {
+            // Rows run in the order of the sums; a history row runs by partner id.
+            row.clear();
             for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
                 let s = self.src[k] as usize;
                 if self.is_active(s) {
-                    out.partner.push(p.id[self.nbr[k] as usize]);
-                    out.hist.push(self.history(s));
+                    row.push((p.id[self.nbr[k] as usize], self.history(s)));
                 }
+            }
+            row.sort_by_key(|&(id, _)| id);
+            for &(id, h) in &row {
+                out.partner.push(id);
+                out.hist.push(h);
             }
             out.start.push(out.partner.len() as u32);
             for k in self.wall_start[i] as usize..self.wall_start[i + 1] as usize {
@@ -611,13 +638,11 @@ impl Contacts {
             part("contacts.row_start", &self.row_start),
             part("contacts.nbr", &self.nbr),
             part("contacts.src", &self.src),
-            part("contacts.flags", &self.flags),
             part("contacts.pairs", &self.pairs),
             part("contacts.shift", &self.shift),
             part("contacts.tangential", &self.tangential),
             part("contacts.rolling", &self.rolling),
             part("contacts.entry", &self.entry),
-            part("contacts.out", &self.out),
             part("contacts.free", &self.free),
             part("contacts.wall_start", &self.wall_start),
             part("contacts.wall", &self.wall),
@@ -642,14 +667,8 @@ impl Contacts {
         self.entry[s] != 0
     }
 
-    /// Slot `s`'s result of the last force pass: zeros while apart.
-    #[inline(always)]
-    pub fn slot_out(&self, s: usize) -> SlotOut {
-        self.out[self.entry[s] as usize]
-    }
-
     /// Slot `s` starts touching, without history: it takes an entry, a given-back one first
-    /// (its springs zeroed; its result is overwritten in the same force pass). The arrays grow
+    /// (its springs zeroed). The arrays grow
     /// by a sixteenth when full, not by doubling: they hold the contacts of one build, and on
     /// a settled bed a build's contacts change little.
     #[inline]
@@ -675,8 +694,7 @@ impl Contacts {
                     }
                     v.push(x);
                 }
-                let e = self.out.len();
-                grow(&mut self.out, SlotOut::default());
+                let e = self.tangential.len();
                 grow(&mut self.tangential, V3::zeros());
                 if self.spring {
                     grow(&mut self.rolling, V3::zeros());
@@ -732,10 +750,6 @@ impl Contacts {
             k,
             h,
         );
-    }
-
-    pub fn is_lo(&self, k: usize) -> bool {
-        self.flags[k] & IS_LO != 0
     }
 }
 

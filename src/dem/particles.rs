@@ -3,9 +3,9 @@
 //! ghosts (read-only copies of particles owned elsewhere, refreshed every step by the domain).
 //!
 //! Field lists (what moves where, LAMMPS-style):
-//! - migrate with a particle: id, pos, vel, omega, radius, mass, material, plus its contact
-//!   history rows (particle and wall contacts, kept by `neighbour::Contacts`);
-//! - ghosts carry: id, pos, vel, omega, radius, mass, material;
+//! - migrate with a particle: id, order key, pos, vel, omega, radius, mass, material, plus its
+//!   contact history rows (particle and wall contacts, kept by `neighbour::Contacts`);
+//! - ghosts carry: id, order key, pos, vel, omega, radius, mass, material;
 //! - summed back from ghosts: nothing. A contact that crosses ranks is computed on both sides
 //!   from identical inputs, so each rank owns the force on its own particle (no reverse comm).
 //! - local only: force, torque, ref_pos (position at the last neighbour build), and
@@ -21,6 +21,9 @@ pub type V3 = Vector3<f64>;
 pub struct Particles {
     pub n_owned: usize,
     pub id: Vec<u64>,
+    /// Each particle's order key (`dem::order`): where it comes in every sum of its partners'
+    /// forces. `NO_KEY` until the store's next sort gives it one.
+    pub key: Vec<u64>,
     pub pos: Vec<V3>,
     pub vel: Vec<V3>,
     pub omega: Vec<V3>,
@@ -39,6 +42,8 @@ pub struct Particles {
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParticleState {
     pub id: u64,
+    /// The order key (`Particles::key`); `NO_KEY` for a new particle.
+    pub key: u64,
     pub pos: V3,
     pub vel: V3,
     pub omega: V3,
@@ -46,6 +51,9 @@ pub struct ParticleState {
     pub mass: f64,
     pub material: u16,
 }
+
+/// The order key of a particle that has none yet (inserted since the last sort).
+pub const NO_KEY: u64 = u64::MAX;
 
 impl Particles {
     pub fn len(&self) -> usize {
@@ -73,6 +81,7 @@ impl Particles {
 
     fn push(&mut self, p: &ParticleState) {
         self.id.push(p.id);
+        self.key.push(p.key);
         self.pos.push(p.pos);
         self.vel.push(p.vel);
         self.omega.push(p.omega);
@@ -90,6 +99,7 @@ impl Particles {
     pub fn state(&self, i: usize) -> ParticleState {
         ParticleState {
             id: self.id[i],
+            key: self.key[i],
             pos: self.pos[i],
             vel: self.vel[i],
             omega: self.omega[i],
@@ -109,6 +119,7 @@ impl Particles {
     pub fn truncate_ghosts(&mut self) {
         let n = self.n_owned;
         self.id.truncate(n);
+        self.key.truncate(n);
         self.pos.truncate(n);
         self.vel.truncate(n);
         self.omega.truncate(n);
@@ -130,6 +141,7 @@ impl Particles {
             v.extend(perm.iter().map(|&k| old[k]));
         }
         apply(&mut self.id, perm);
+        apply(&mut self.key, perm);
         apply(&mut self.pos, perm);
         apply(&mut self.vel, perm);
         apply(&mut self.omega, perm);
@@ -167,6 +179,7 @@ impl Particles {
     pub fn memory(&self) -> Vec<Part> {
         vec![
             part("particles.id", &self.id),
+            part("particles.key", &self.key),
             part("particles.pos", &self.pos),
             part("particles.vel", &self.vel),
             part("particles.omega", &self.omega),

@@ -193,6 +193,7 @@ mod tests {
     fn particle(material: u16, radius: f64) -> ParticleState {
         ParticleState {
             id: 0,
+            key: crate::dem::NO_KEY,
             pos: V3::zeros(),
             vel: V3::zeros(),
             omega: V3::zeros(),

@@ -19,6 +19,7 @@ use super::integrate::{self, KickCheck};
 use super::material::{PairTable, RollingLaw, TangentialModel};
 use super::memory::{part, Part};
 use super::neighbour::{BuildStats, CellGrid, Contacts, HistoryRows};
+use super::order;
 use super::particles::{ParticleState, Particles, V3};
 use super::periodic::Periodic;
 use super::walls::{Wall, WallFrame};
@@ -58,6 +59,11 @@ impl Physics {
     }
     pub fn neighbour_grid(&self) -> CellGrid {
         self.grid(2.0 * self.max_radius + self.skin)
+    }
+    /// The cells of the order keys (`dem::order`): a particle diameter, not the neighbour
+    /// cutoff, so that the order (and with it the physics) does not depend on the skin.
+    pub fn order_grid(&self) -> CellGrid {
+        self.grid(2.0 * self.max_radius)
     }
     /// A grid of cells of at least `min_size` along every axis tiling the bounds exactly
     /// (`CellGrid::new`; along a periodic axis [min, max)).
@@ -257,22 +263,28 @@ impl Store {
         }
     }
 
-    /// Reorders owned particles by neighbour cell (stable, so the order is a pure function of
-    /// the state) and carries their history along; ghosts must be absent.
-    pub fn sort_owned(&mut self, grid: &CellGrid, history: HistoryRows) -> HistoryRows {
+    /// Gives keys (`dem::order`: to the particles without one, to all with `refresh`), then
+    /// reorders the owned particles by (key, id), the order of every force sum and the memory
+    /// order the pair pass walks forward, and carries their history along; ghosts must be
+    /// absent. The keys are Morton codes of the cells: neighbours in all three directions stay
+    /// close in memory, which is what keeps the cost per particle-step flat once the arrays
+    /// outgrow the caches.
+    pub fn sort_owned(
+        &mut self,
+        phys: &Physics,
+        history: HistoryRows,
+        refresh: bool,
+    ) -> HistoryRows {
+        order::assign(&mut self.p, &phys.order_grid(), refresh);
         let n = self.p.n_owned;
-        // Morton order of the cells: neighbours in all three directions stay close in memory,
-        // which is what keeps the cost per particle-step flat once the arrays outgrow the caches.
-        // Sorted as (key, slot) pairs: the slot breaks ties, so the unstable sort gives the
-        // stable order, without looking keys up through the permutation (a cache miss per
-        // comparison at a million particles).
-        let mut keyed: Vec<(u64, u32)> = self.p.pos[..n]
-            .iter()
-            .enumerate()
-            .map(|(i, x)| (morton(grid.coords(x)), i as u32))
+        // Sorted as (key, id, slot) triples, without looking keys up through the permutation
+        // (a cache miss per comparison at a million particles); ids are unique, so the order
+        // is total.
+        let mut keyed: Vec<(u64, u64, u32)> = (0..n)
+            .map(|i| (self.p.key[i], self.p.id[i], i as u32))
             .collect();
         keyed.sort_unstable();
-        let perm: Vec<usize> = keyed.iter().map(|&(_, i)| i as usize).collect();
+        let perm: Vec<usize> = keyed.iter().map(|&(_, _, i)| i as usize).collect();
         self.p.permute_owned(&perm);
         history.permute(&perm)
     }
@@ -422,19 +434,6 @@ impl Store {
     }
 }
 
-/// Interleaves the low 21 bits of three cell coordinates into a Morton (Z-order) key.
-fn morton(c: [usize; 3]) -> u64 {
-    fn spread(mut x: u64) -> u64 {
-        x &= 0x1f_ffff;
-        x = (x | x << 32) & 0x1f_0000_0000_ffff;
-        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
-        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
-        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
-        (x | x << 2) & 0x1249_2492_4924_9249
-    }
-    spread(c[0] as u64) | spread(c[1] as u64) << 1 | spread(c[2] as u64) << 2
-}
-
 /// Per-step counters of the engine.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct StepInfo {
@@ -494,7 +493,8 @@ impl DemSystem {
     fn rebuild(&mut self, hist: HistoryRows) -> BuildStats {
         let (hist, gone) = self.store.remove_outside(self.phys.removal_box(), hist);
         self.removed.extend(gone.iter().map(|s| s.id));
-        let hist = self.store.sort_owned(&self.grid, hist);
+        let refresh = order::refresh_at(self.step);
+        let hist = self.store.sort_owned(&self.phys, hist, refresh);
         self.rebuilds += 1;
         self.wall_travel = 0.0;
         self.dirty = false;
@@ -520,7 +520,8 @@ impl DemSystem {
         self.frames = phys.frames(self.time);
         self.wall_travel += phys.wall_step_travel();
         let mut info = StepInfo::default();
-        if phys.rebuild_needed(self.dirty, d2, self.wall_travel) {
+        // The keys' refresh (`dem::order`) forces its rebuild.
+        if phys.rebuild_needed(self.dirty, d2, self.wall_travel) || order::refresh_at(self.step) {
             let hist = self.store.contacts.export_history(&self.store.p);
             info.build = self.rebuild(hist);
             info.rebuilt = true;

@@ -44,6 +44,7 @@ pub use transport::{Envelope, InProcess, Transport};
 use crate::dem::check::{most_energetic, Verdict};
 use crate::dem::integrate::KickCheck;
 use crate::dem::neighbour::{CellGrid, ParticleHistory};
+use crate::dem::order;
 use crate::dem::periodic::{Periodic, NO_SHIFT};
 use crate::dem::walls::WallFrame;
 use crate::dem::{NumericalError, ParticleState, Particles, Physics, V3};
@@ -440,7 +441,9 @@ impl<T: Transport> Domain<T> {
         });
         let d2: Vec<f64> = self.ranks.iter().map(|r| r.d2).collect();
         let d2 = self.transport.max(&d2);
-        self.rebuild_due = self.phys.rebuild_needed(dirty, d2, self.wall_travel);
+        // The order keys' refresh (`dem::order`) forces its rebuild on every rank.
+        self.rebuild_due =
+            self.phys.rebuild_needed(dirty, d2, self.wall_travel) || order::refresh_at(self.step);
     }
 
     /// Particle counts per background cell over all ranks (positions of now). Each rank's
@@ -693,10 +696,11 @@ impl<T: Transport> Domain<T> {
             }
         });
         self.exchange();
-        let ngrid = &self.ngrid;
+        let phys = &self.phys;
         let decomp = &self.decomp;
+        let refresh = order::refresh_at(self.step);
         self.crew.each(&mut self.ranks, clock, |r, lap| {
-            r.unpack_migrants(ngrid);
+            r.unpack_migrants(phys, refresh);
             let t = lap.lap();
             r.pack_ghosts(decomp);
             let t2 = lap.lap();

@@ -269,8 +269,9 @@ impl Rank {
         self.pending = Some(hist);
     }
 
-    /// Adopts the particles sent here and reorders the owned particles by neighbour cell.
-    pub(super) fn unpack_migrants(&mut self, ngrid: &CellGrid) {
+    /// Adopts the particles sent here and reorders the owned particles by order key, giving
+    /// keys to new particles (and to all with `refresh`, `dem::order`).
+    pub(super) fn unpack_migrants(&mut self, phys: &Physics, refresh: bool) {
         let mut hist = self.pending.take().expect("history detached");
         for env in std::mem::take(&mut self.inbox) {
             let mut r = Reader::new(&env.bytes);
@@ -283,7 +284,7 @@ impl Rank {
             }
             debug_assert!(r.done());
         }
-        self.pending = Some(self.store.sort_owned(ngrid, hist));
+        self.pending = Some(self.store.sort_owned(phys, hist, refresh));
     }
 
     /// Sends a ghost copy of each owned particle to every rank that holds its cell as a

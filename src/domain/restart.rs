@@ -25,6 +25,10 @@ use std::collections::HashMap;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SavedParticle {
     pub id: u64,
+    /// The order key (`dem::order`). Kept apart in the file (`sim::checkpoint::Body::keys`),
+    /// so that a checkpoint of the format before keys still reads.
+    #[serde(skip, default = "no_key")]
+    pub key: u64,
     pub pos: [f64; 3],
     pub vel: [f64; 3],
     pub omega: [f64; 3],
@@ -58,6 +62,10 @@ pub struct DomainState {
     pub particles: Vec<SavedParticle>,
     /// The trace interval being recorded, every rank's sums up to this step included.
     pub trace: Option<crate::trace::Interval>,
+}
+
+fn no_key() -> u64 {
+    crate::dem::NO_KEY
 }
 
 fn arr(v: &V3) -> [f64; 3] {
@@ -121,6 +129,7 @@ impl<T: Transport> Domain<T> {
                 let h = rd.particle_history();
                 particles.push(SavedParticle {
                     id: s.id,
+                    key: s.key,
                     pos: arr(&s.pos),
                     vel: arr(&s.vel),
                     omega: arr(&s.omega),
@@ -173,6 +182,7 @@ impl<T: Transport> Domain<T> {
                 let r = &mut self.ranks[k];
                 r.store.p.push_owned(&ParticleState {
                     id: sp.id,
+                    key: sp.key,
                     pos: at,
                     vel: v3(&sp.vel),
                     omega: v3(&sp.omega),
@@ -199,11 +209,11 @@ impl<T: Transport> Domain<T> {
         }
         // The build of `last_build`: ghosts and lists at the positions of then.
         self.frames = self.phys.frames(st.last_build as f64 * self.phys.dt);
-        let (ngrid, decomp) = (&self.ngrid, &self.decomp);
+        let (phys, decomp) = (&self.phys, &self.decomp);
         self.crew.each(&mut self.ranks, self.clock, |r, _| {
             r.outbox.clear();
             let h = r.pending.take().expect("detached");
-            r.pending = Some(r.store.sort_owned(ngrid, h));
+            r.pending = Some(r.store.sort_owned(phys, h, false));
             r.pack_ghosts(decomp);
         });
         self.exchange();

@@ -61,6 +61,7 @@ impl Writer {
     }
     pub fn state(&mut self, s: &ParticleState) {
         self.u64(s.id);
+        self.u64(s.key);
         self.v3(&s.pos);
         self.v3(&s.vel);
         self.v3(&s.omega);
@@ -117,6 +118,7 @@ impl<'a> Reader<'a> {
     pub fn state(&mut self) -> ParticleState {
         ParticleState {
             id: self.u64(),
+            key: self.u64(),
             pos: self.v3(),
             vel: self.v3(),
             omega: self.v3(),
@@ -151,6 +153,7 @@ mod tests {
     fn migrant_round_trip() {
         let s = ParticleState {
             id: 7,
+            key: 0x1234_5678_9abc,
             pos: V3::new(1.0, -2.0, 3.5),
             vel: V3::new(0.1, 0.2, f64::MIN_POSITIVE),
             omega: V3::new(-0.0, 1e300, 2.0),

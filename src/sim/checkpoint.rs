@@ -37,7 +37,10 @@ use std::path::{Path, PathBuf};
 
 pub const MAGIC: &[u8; 8] = b"DEMBALCK";
 /// The layout version: bumped when the header or body changes shape.
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
+/// The format before the particles' order keys (`Body::keys`), still read: its particles get
+/// keys at the restart's sort, so the run goes on in an order of its own.
+pub const FORMAT_WITHOUT_KEYS: u32 = 1;
 /// The version of the code, recorded in every checkpoint and compared at a restart.
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");
 /// The file name extension of checkpoints.
@@ -77,6 +80,18 @@ pub struct Body {
     pub lb_events: Vec<LbEvent>,
     pub records: Vec<StepRecord>,
     pub trace: Option<TraceState>,
+    /// Every saved particle's order key (`domain.particles` order); last, so that the body
+    /// of `FORMAT_WITHOUT_KEYS` is this one without it.
+    pub keys: Vec<u64>,
+}
+
+impl Body {
+    /// Puts `keys` back into the saved particles (`NO_KEY` where there are none).
+    fn restore_keys(&mut self) {
+        for (i, p) in self.domain.particles.iter_mut().enumerate() {
+            p.key = self.keys.get(i).copied().unwrap_or(crate::dem::NO_KEY);
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -158,16 +173,19 @@ pub fn write(path: &Path, ck: &Checkpoint) -> Result<u64, SimError> {
 
 /// Reads the header of a checkpoint file, checking magic and format; returns it and the
 /// bytes of the file and where the body starts.
-fn read_header(path: &Path) -> Result<(Header, Vec<u8>, usize), SimError> {
+fn read_header(path: &Path) -> Result<(Header, Vec<u8>, usize, u32), SimError> {
     let bytes = std::fs::read(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
     if bytes.len() < 16 || &bytes[..8] != MAGIC {
         return Err(bad(path, "not a dembal checkpoint (no DEMBALCK magic)"));
     }
     let format = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if format != FORMAT {
+    if format != FORMAT && format != FORMAT_WITHOUT_KEYS {
         return Err(bad(
             path,
-            format!("checkpoint format {format}, this dembal reads format {FORMAT} only"),
+            format!(
+                "checkpoint format {format}, this dembal reads formats \
+                 {FORMAT_WITHOUT_KEYS} and {FORMAT} only"
+            ),
         ));
     }
     let len = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes")) as usize;
@@ -181,13 +199,13 @@ fn read_header(path: &Path) -> Result<(Header, Vec<u8>, usize), SimError> {
     if used != len {
         return Err(bad(path, "header length does not match"));
     }
-    Ok((header, bytes, end))
+    Ok((header, bytes, end, format))
 }
 
 /// Reads a whole checkpoint file.
 pub fn read(path: &Path) -> Result<Checkpoint, SimError> {
-    let (header, bytes, at) = read_header(path)?;
-    decode_body(path, header, &bytes, at)
+    let (header, bytes, at, format) = read_header(path)?;
+    decode_body(path, header, &bytes, at, format)
 }
 
 fn decode_body(
@@ -195,17 +213,43 @@ fn decode_body(
     header: Header,
     bytes: &[u8],
     at: usize,
+    format: u32,
 ) -> Result<Checkpoint, SimError> {
-    let (body, used): (Body, usize) = bincode::serde::decode_from_slice(&bytes[at..], config())
-        .map_err(|e| {
-            bad(
-                path,
-                format!("unreadable body (truncated or damaged?): {e}"),
-            )
-        })?;
+    let unreadable = |e: bincode::error::DecodeError| {
+        bad(
+            path,
+            format!("unreadable body (truncated or damaged?): {e}"),
+        )
+    };
+    let (mut body, used): (Body, usize) = if format == FORMAT_WITHOUT_KEYS {
+        // A struct is encoded as its fields in order: the older body is the tuple of them.
+        type Older = (
+            DomainState,
+            InserterState,
+            LedgerState,
+            Vec<LbEvent>,
+            Vec<StepRecord>,
+            Option<TraceState>,
+        );
+        let ((domain, inserter, ledger, lb_events, records, trace), used): (Older, usize) =
+            bincode::serde::decode_from_slice(&bytes[at..], config()).map_err(unreadable)?;
+        let body = Body {
+            domain,
+            inserter,
+            ledger,
+            lb_events,
+            records,
+            trace,
+            keys: Vec::new(),
+        };
+        (body, used)
+    } else {
+        bincode::serde::decode_from_slice(&bytes[at..], config()).map_err(unreadable)?
+    };
     if at + used != bytes.len() {
         return Err(bad(path, "trailing bytes after the body"));
     }
+    body.restore_keys();
     Ok(Checkpoint { header, body })
 }
 
@@ -305,14 +349,14 @@ pub fn check(path: &Path, header: &Header, scene: &Scene, force: bool) -> Result
 /// The header of a checkpoint, checked for a restart of `scene` (see `check`), without
 /// decoding the body.
 pub fn peek(path: &Path, scene: &Scene, force: bool) -> Result<Header, SimError> {
-    let (header, _, _) = read_header(path)?;
+    let (header, _, _, _) = read_header(path)?;
     check(path, &header, scene, force)?;
     Ok(header)
 }
 
 /// Reads and checks a checkpoint for a restart of `scene` (see `check`).
 pub fn load_for(path: &Path, scene: &Scene, force: bool) -> Result<Checkpoint, SimError> {
-    let (header, bytes, at) = read_header(path)?;
+    let (header, bytes, at, format) = read_header(path)?;
     check(path, &header, scene, force)?;
-    decode_body(path, header, &bytes, at)
+    decode_body(path, header, &bytes, at, format)
 }

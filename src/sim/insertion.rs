@@ -114,6 +114,7 @@ impl Inserter {
                     }
                     out.push(ParticleState {
                         id: self.next_id,
+                        key: crate::dem::NO_KEY,
                         pos: pl.pos,
                         vel: plan.velocity,
                         omega: V3::zeros(),

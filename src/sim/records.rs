@@ -255,7 +255,7 @@ impl<T: Transport> Simulation<'_, T> {
         }
         let ngrid = phys.neighbour_grid();
         let n = store.p.n_owned;
-        let hist = store.sort_owned(&ngrid, HistoryRows::empty(n));
+        let hist = store.sort_owned(phys, HistoryRows::empty(n), false);
         let frames = phys.frames(self.dom.time);
         store.build(phys, &ngrid, &frames, &hist);
         cases::metrics(

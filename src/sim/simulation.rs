@@ -167,15 +167,18 @@ impl<'a, T: Transport> Simulation<'a, T> {
             partitioner: self.scene.balance.partitioner.clone(),
             grid_dims: grid.dims,
         };
+        let domain = self.dom.snapshot();
+        let keys = domain.particles.iter().map(|p| p.key).collect();
         Checkpoint {
             header,
             body: Body {
-                domain: self.dom.snapshot(),
+                domain,
                 inserter: self.inserter.state(),
                 ledger: self.ledger.state(),
                 lb_events: self.lb_events.clone(),
                 records: records.to_vec(),
                 trace,
+                keys,
             },
         }
     }

@@ -96,6 +96,7 @@ fn particle(
     let pos = c.finite3(&format!("{key}.position"), p.position)?;
     Ok(ParticleState {
         id: n as u64,
+        key: crate::dem::NO_KEY,
         pos,
         vel: c.finite3(&format!("{key}.velocity"), p.velocity.unwrap_or([0.0; 3]))?,
         omega: c.finite3(&format!("{key}.spin"), p.spin.unwrap_or([0.0; 3]))?,
