@@ -398,9 +398,15 @@ fn pair_scalar<R: Rolling, T: Tangential>(
     let (ra, rb) = (p.radius[a], p.radius[b]);
     let rsum = ra + rb;
     let dist = d2.sqrt();
-    // Coincident centres have no normal; pick a fixed one so the result stays defined.
-    let n = if dist > 0.0 { d / dist } else { V3::z() };
+    // Coincident centres have no normal; pick a fixed one so the result stays defined. One
+    // division, then products (three divisions cost more than the rest of the normal).
+    let n = if dist > 0.0 {
+        d * (1.0 / dist)
+    } else {
+        V3::z()
+    };
     let (ma, mb) = (p.mass[a], p.mass[b]);
+    let (r_eff, m_eff) = harmonic(ra, rb, rsum, ma, mb);
     let (wa, wb) = (p.omega[a], p.omega[b]);
     let v_rot = (wa * ra + wb * rb).cross(&n);
     // Without a tangential law only the normal velocity matters, and v_rot is normal to n.
@@ -412,8 +418,8 @@ fn pair_scalar<R: Rolling, T: Tangential>(
     let input = ContactInput {
         n,
         delta_n: rsum - dist,
-        r_eff: ra * rb / rsum,
-        m_eff: ma * mb / (ma + mb),
+        r_eff,
+        m_eff,
         v_ij,
         v_rot,
         w_rel: wa - wb,
@@ -434,6 +440,40 @@ fn pair_scalar<R: Rolling, T: Tangential>(
     };
     add_pair(p, a, b, &out.force, &t_lo, &t_hi);
     0.5 * rsum - dist
+}
+
+/// The effective radius and mass of a pair, r_a r_b / (r_a + r_b) and m_a m_b / (m_a + m_b),
+/// from one division shared by both (written once for the scalar and the lane kernels, so
+/// both give the same bits).
+#[inline(always)]
+fn harmonic<X>(ra: X, rb: X, rsum: X, ma: X, mb: X) -> (X, X)
+where
+    X: Copy
+        + std::ops::Add<Output = X>
+        + std::ops::Mul<Output = X>
+        + std::ops::Div<Output = X>
+        + One,
+{
+    let msum = ma + mb;
+    let q = X::one() / (rsum * msum);
+    (ra * rb * (msum * q), ma * mb * (rsum * q))
+}
+
+/// The number one, for `harmonic`'s shared division.
+trait One {
+    fn one() -> Self;
+}
+
+impl One for f64 {
+    fn one() -> Self {
+        1.0
+    }
+}
+
+impl<const N: usize> One for Lanes<N> {
+    fn one() -> Self {
+        Lanes::splat(1.0)
+    }
 }
 
 /// Lane l of each field: `f(l)`, built from registers (one load per lane, no round trip
@@ -482,9 +522,10 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     let dist = d2.sqrt();
     let n = V3L::select(
         dist.gt(Lanes::splat(0.0)),
-        &(d / dist),
+        &(d * (Lanes::splat(1.0) / dist)),
         &V3L::splat(&V3::z()),
     );
+    let (r_eff, m_eff) = harmonic(ra, rb, rsum, ma, mb);
     let v_rot = (wa * ra + wb * rb).cross(&n);
     let v_ij = if T::ACTIVE {
         lanes3(&p.vel, &a) - lanes3(&p.vel, &b) + v_rot
@@ -494,8 +535,8 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     let input = InputLanes {
         n,
         delta_n: rsum - dist,
-        r_eff: ra * rb / rsum,
-        m_eff: ma * mb / (ma + mb),
+        r_eff,
+        m_eff,
         v_ij,
         v_rot,
         w_rel: wa - wb,
