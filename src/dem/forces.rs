@@ -163,9 +163,12 @@ pub fn compute_using<R: Rolling, T: Tangential>(
     dt: f64,
     kick: Option<(V3, f64)>,
 ) -> (ForceStats, Option<KickCheck>) {
-    // The pair pass adds into every particle's force and torque (a ghost's are scratch).
-    p.force.fill(V3::zeros());
-    p.torque.fill(V3::zeros());
+    // The pair pass adds into every particle's force and torque (a ghost's are scratch),
+    // from zero: the opening kick left the owned ones so (`Particles::sums_zero`).
+    let from = if p.sums_zero { p.n_owned } else { 0 };
+    p.force[from..].fill(V3::zeros());
+    p.torque[from..].fill(V3::zeros());
+    p.sums_zero = false;
     let (contacts, deep) = if c.shift.is_empty() {
         pair_pass::<R, T, false>(kernel, c, p, table, dt)
     } else {

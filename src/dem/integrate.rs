@@ -27,6 +27,10 @@ pub struct KickCheck {
 /// The opening half kick and the drift in one pass (what a step does first): the arrays are
 /// streamed once instead of twice, which matters once they outgrow the caches. Returns the
 /// largest squared displacement since the last build.
+///
+/// The force and torque are read here for the last time: each is left zero, the pair pass's
+/// starting sums (`Particles::sums_zero`), which spares the force stage a pass of its own to
+/// zero them.
 pub fn kick_drift(p: &mut Particles, gravity: V3, half_dt: f64, dt: f64) -> f64 {
     let n = p.n_owned;
     let mut m = [0.0f64; 4];
@@ -34,11 +38,14 @@ pub fn kick_drift(p: &mut Particles, gravity: V3, half_dt: f64, dt: f64) -> f64 
         let v = p.vel[k] + (p.force[k] * p.inv_mass[k] + gravity) * half_dt;
         p.vel[k] = v;
         p.omega[k] += p.torque[k] * (p.inv_inertia[k] * half_dt);
+        p.force[k] = V3::zeros();
+        p.torque[k] = V3::zeros();
         let x = p.pos[k] + v * dt;
         p.pos[k] = x;
         let d2 = (x - p.ref_pos[k]).norm_squared();
         let l = k & 3;
         m[l] = if d2 > m[l] { d2 } else { m[l] };
     }
+    p.sums_zero = true;
     m[0].max(m[1]).max(m[2].max(m[3]))
 }

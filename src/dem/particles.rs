@@ -36,6 +36,11 @@ pub struct Particles {
     /// 1/m and 1/I, derived at insertion so the integrator multiplies instead of dividing.
     pub inv_mass: Vec<f64>,
     pub inv_inertia: Vec<f64>,
+    /// Whether every owned particle's force and torque are zero: set by the opening kick
+    /// (`integrate::kick_drift`), which reads them for the last time and zeroes them, cleared
+    /// by the force pass, which then only zeroes the ghosts' (else all) before it sums.
+    /// Particles added or moved keep it true (they come with zeros).
+    pub sums_zero: bool,
 }
 
 /// One particle's state, for insertion, migration and tests.

@@ -248,6 +248,8 @@ impl<T: Transport> Domain<T> {
                 p.torque[i] = v3(&sp.torque);
                 p.ref_pos[i] = v3(&sp.ref_pos);
             }
+            // The saved forces are the next opening kick's, not zero sums.
+            p.sums_zero = false;
         }
         // Removals per rank where the rank count is the saved one, else all on rank 0: the
         // totals are what the summaries read.
