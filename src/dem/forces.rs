@@ -7,8 +7,9 @@
 //! the list goes N at a time through the lane kernel (`contact::hertz_mindlin_lanes`, N
 //! contacts at once in vector registers), the fewer than N left at the end through the
 //! scalar `hertz_mindlin`, and each result is added lane by lane, in slot order. Both kernels
-//! give the same bits per contact, so which contacts share a pass changes nothing. `PairKernel` is the choice of N and instruction set, made once per
-//! process from what the CPU offers (`DEMBAL_PAIR_KERNEL` overrides it, for measuring).
+//! give the same bits per contact, so which contacts share a pass changes nothing.
+//! `PairKernel` is the choice of N and instruction set, made once per process from what the
+//! CPU offers (`DEMBAL_PAIR_KERNEL` overrides it, for measuring).
 
 use std::sync::OnceLock;
 
@@ -193,8 +194,8 @@ pub fn compute_using<R: Rolling, T: Tangential>(
     }
 }
 
-/// What the wall pass and the kick need: the stores, the laws' inputs, the kick, and the pair pass's
-/// figures.
+/// What the wall pass and the kick need: the stores, the laws' inputs, the kick, and the pair
+/// pass's figures.
 type WallArgs<'a> = (
     &'a mut Contacts,
     &'a mut Particles,
