@@ -11,6 +11,7 @@
 //! `PairKernel` is the choice of N and instruction set, made once per process from what the
 //! CPU offers (`DEMBAL_PAIR_KERNEL` overrides it, for measuring).
 
+use std::ops::{Add, Div, Mul};
 use std::sync::OnceLock;
 
 use super::contact::{
@@ -452,32 +453,11 @@ fn pair_scalar<R: Rolling, T: Tangential>(
 #[inline(always)]
 fn harmonic<X>(ra: X, rb: X, rsum: X, ma: X, mb: X) -> (X, X)
 where
-    X: Copy
-        + std::ops::Add<Output = X>
-        + std::ops::Mul<Output = X>
-        + std::ops::Div<Output = X>
-        + One,
+    X: Copy + From<f64> + Add<Output = X> + Mul<Output = X> + Div<Output = X>,
 {
     let msum = ma + mb;
-    let q = X::one() / (rsum * msum);
+    let q = X::from(1.0) / (rsum * msum);
     (ra * rb * (msum * q), ma * mb * (rsum * q))
-}
-
-/// The number one, for `harmonic`'s shared division.
-trait One {
-    fn one() -> Self;
-}
-
-impl One for f64 {
-    fn one() -> Self {
-        1.0
-    }
-}
-
-impl<const N: usize> One for Lanes<N> {
-    fn one() -> Self {
-        Lanes::splat(1.0)
-    }
 }
 
 /// Lane l of each field: `f(l)`, built from registers (one load per lane, no round trip

@@ -99,6 +99,13 @@ impl<const N: usize> Lanes<N> {
     }
 }
 
+/// The same value in every lane (`splat`).
+impl<const N: usize> From<f64> for Lanes<N> {
+    fn from(x: f64) -> Self {
+        Lanes::splat(x)
+    }
+}
+
 impl<const N: usize> Add for Lanes<N> {
     type Output = Self;
     #[inline(always)]

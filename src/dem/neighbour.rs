@@ -200,7 +200,7 @@ impl HistoryRows {
 #[derive(Clone, Debug, Default)]
 pub struct Contacts {
     /// Row of owned slot i: entries row_start[i]..row_start[i+1], sorted by the partners'
-    /// place in the order of the sums (`dem::order::ranks`).
+    /// place in the order of the sums (`dem::order::places`).
     pub row_start: Vec<u32>,
     pub nbr: Vec<u32>,
     /// Slot of the pair this entry reads.
@@ -340,7 +340,7 @@ impl Contacts {
 
         // Every particle's place in the order of the force sums (`dem::order`): rows are
         // sorted by it and the slots come in it.
-        let rank = order::ranks(p, images.map(|(_, codes)| codes));
+        let place = order::places(p, images.map(|(_, codes)| codes));
 
         self.row_start.clear();
         self.nbr.clear();
@@ -369,7 +369,7 @@ impl Contacts {
                         stats.pair_checks += 1;
                         let reach = ri + p.radius[j] + skin;
                         if (pos[j] - xi).norm_squared() < reach * reach {
-                            self.row_scratch.push((rank[j], j as u32));
+                            self.row_scratch.push((place[j], j as u32));
                         }
                     }
                 }
@@ -392,7 +392,7 @@ impl Contacts {
         // ghost's list comes out in order).
         let n_ghost = n - n_owned;
         let mut ghost_start = vec![0u32; n_ghost + 1];
-        let before = |k: usize, i: usize, nbr: &[u32]| rank[nbr[k] as usize] < rank[i];
+        let before = |k: usize, i: usize, nbr: &[u32]| place[nbr[k] as usize] < place[i];
         for i in 0..n_owned {
             for k in self.row_start[i] as usize..self.row_start[i + 1] as usize {
                 let j = self.nbr[k] as usize;
@@ -406,7 +406,7 @@ impl Contacts {
         }
         // The store's particles in order.
         let mut at = vec![0u32; n];
-        for (j, &r) in rank.iter().enumerate() {
+        for (j, &r) in place.iter().enumerate() {
             at[r as usize] = j as u32;
         }
         let mut ghost_items = vec![(0u32, 0u32); ghost_start[n_ghost] as usize];
@@ -458,7 +458,7 @@ impl Contacts {
                     let row = &self.nbr[self.row_start[j] as usize..self.row_start[j + 1] as usize];
                     // Rows are sorted by place; find i in j's row by its place.
                     let pos = row
-                        .binary_search_by(|&m| rank[m as usize].cmp(&rank[i]))
+                        .binary_search_by(|&m| place[m as usize].cmp(&place[i]))
                         .expect("neighbour lists are symmetric");
                     self.src[k] = self.src[self.row_start[j] as usize + pos];
                 }

@@ -54,25 +54,18 @@ pub fn assign(p: &mut Particles, grid: &CellGrid, refresh: bool) {
     }
 }
 
-/// Interleaves the bits of the three cell coordinates (21 each): cells close in all three
-/// directions get close codes.
-pub fn morton(c: [usize; 3]) -> u64 {
-    fn spread(mut x: u64) -> u64 {
-        x &= 0x1f_ffff;
-        x = (x | x << 32) & 0x1f_0000_0000_ffff;
-        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
-        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
-        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
-        (x | x << 2) & 0x1249_2492_4924_9249
-    }
-    spread(c[0] as u64) | spread(c[1] as u64) << 1 | spread(c[2] as u64) << 2
+/// The Morton code of a cell: the bits of its three coordinates (21 each) interleaved, x the
+/// lowest of each triple, so that cells close in all three directions get close codes (the
+/// partitioners' `sfc::morton_key`, which takes the most significant axis first).
+fn morton(c: [usize; 3]) -> u64 {
+    partitioners::sfc::morton_key([c[2] as u32, c[1] as u32, c[0] as u32])
 }
 
-/// The place of every particle of the store (owned and ghost) in the order: `rank[j]` is j's
+/// The place of every particle of the store (owned and ghost) in the order: `place[j]` is j's
 /// position when all are sorted by (key, id, image code), a ghost's code from `codes` (owned
 /// particles and ghosts without one: `NO_SHIFT`). The owned particles are in order already
 /// after `Store::sort_owned`: then only the ghosts are sorted and merged in (else all are).
-pub fn ranks(p: &Particles, codes: Option<&[u8]>) -> Vec<u32> {
+pub fn places(p: &Particles, codes: Option<&[u8]>) -> Vec<u32> {
     let n = p.len();
     let n_owned = p.n_owned;
     let code = |j: usize| match codes {
@@ -80,15 +73,15 @@ pub fn ranks(p: &Particles, codes: Option<&[u8]>) -> Vec<u32> {
         _ => NO_SHIFT,
     };
     let place = |j: usize| (p.key[j], p.id[j], code(j));
-    let mut rank = vec![0u32; n];
+    let mut place_of = vec![0u32; n];
     if !(1..n_owned).all(|i| place(i - 1) < place(i)) {
         // Owned particles not (yet) sorted by the store: sort them all.
         let mut all: Vec<((u64, u64, u8), u32)> = (0..n).map(|j| (place(j), j as u32)).collect();
         all.sort_unstable();
         for (r, &(_, j)) in all.iter().enumerate() {
-            rank[j as usize] = r as u32;
+            place_of[j as usize] = r as u32;
         }
-        return rank;
+        return place_of;
     }
     let mut ghosts: Vec<((u64, u64, u8), u32)> =
         (n_owned..n).map(|j| (place(j), j as u32)).collect();
@@ -103,9 +96,9 @@ pub fn ranks(p: &Particles, codes: Option<&[u8]>) -> Vec<u32> {
             g += 1;
             ghosts[g - 1].1 as usize
         };
-        rank[j] = r as u32;
+        place_of[j] = r as u32;
     }
-    rank
+    place_of
 }
 
 #[cfg(test)]
@@ -127,7 +120,7 @@ mod tests {
     }
 
     #[test]
-    fn ranks_merge_the_ghosts_into_the_owned_order() {
+    fn places_merge_the_ghosts_into_the_owned_order() {
         let mut p = Particles::default();
         for (id, key) in [(4, 1), (2, 3), (9, 3), (1, 7)] {
             p.push_owned(&particle(id, key));
@@ -138,7 +131,7 @@ mod tests {
             p.push_ghost(&particle(id, key));
         }
         let codes = [NO_SHIFT, NO_SHIFT, 5, 2, NO_SHIFT];
-        let r = ranks(&p, Some(&codes));
+        let r = places(&p, Some(&codes));
         // Order: ghost 7 (key 0), owned 4 (1), owned 2 (3), ghost 5 (3), owned 9 (3),
         // ghost 8 code 2, ghost 8 code 5 (5), owned 1 (7), ghost 3 (9).
         assert_eq!(r, vec![1, 2, 4, 7, 0, 3, 6, 5, 8]);
