@@ -294,6 +294,10 @@ enum Cmd {
     },
 }
 
+/// Large blocks on huge pages (`util::hugepages`): only where the memory comes from.
+#[global_allocator]
+static ALLOCATOR: dembal::util::hugepages::HugePages = dembal::util::hugepages::HugePages;
+
 fn main() {
     dembal::util::reuse_freed_memory();
     let cli = Cli::parse();

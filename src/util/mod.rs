@@ -1,13 +1,14 @@
 //! Small shared helpers with no physics in them, which every room may use (the bottom floor:
 //! it imports nothing of the crate): a seeded random generator, the state digest, process
-//! measurements (thread CPU time, peak memory), the binary's allocator setting
-//! (`reuse_freed_memory`), atomic file writes (`files`), canonical text of
+//! measurements (thread CPU time, peak memory), the binary's allocator and its setting
+//! (`hugepages`, `reuse_freed_memory`), atomic file writes (`files`), canonical text of
 //! values and column names (`text`), progress on stderr (`progress`), the one rule that turns
 //! simulated time into steps (`time`), the one pattern for values chosen by name
 //! (`choice`) and SIGUSR1 as a checkpoint request (`signal`).
 
 pub mod choice;
 pub mod files;
+pub mod hugepages;
 pub mod progress;
 pub mod signal;
 pub mod text;
