@@ -330,8 +330,8 @@ fn contact_history_survives_migration_mid_contact() {
             active_at_move.push(ha.contacts[0].1.tangential.norm());
             moves += 1;
         }
-        one.end_step().expect("one rank");
-        let info = two.end_step().expect("two ranks");
+        one.end_step(false).expect("one rank");
+        let info = two.end_step(false).expect("two ranks");
         if moves > 0 && active_at_move.len() == moves && info.migrated > 0 {
             assert_eq!(info.migrated, 1, "step {step}: one particle changes rank");
         }

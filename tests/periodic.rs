@@ -201,7 +201,7 @@ fn a_pair_across_the_face_feels_the_force_of_the_same_pair_inside() {
     for step in 1..=100 {
         for d in [&mut a, &mut b] {
             d.begin_step();
-            d.end_step().expect("step");
+            d.end_step(false).expect("step");
         }
         let (la, lb) = (loads(&a), loads(&b));
         assert_eq!(la.len(), 2);
@@ -258,9 +258,9 @@ fn a_contact_sliding_across_the_face_keeps_its_history() {
         for d in [&mut one, &mut two, &mut inside] {
             d.begin_step();
         }
-        one.end_step().expect("one rank");
-        let info = two.end_step().expect("two ranks");
-        inside.end_step().expect("inside");
+        one.end_step(false).expect("one rank");
+        let info = two.end_step(false).expect("two ranks");
+        inside.end_step(false).expect("inside");
         let (s1, s2) = (one.gather_states(), two.gather_states());
         assert_eq!(s1, s2, "step {step}: states differ on two ranks");
         for id in [0, 1] {
@@ -660,7 +660,7 @@ fn a_thin_periodic_box_lists_the_minimum_image_pairs_on_every_decomposition() {
             let mut states = Vec::new();
             for (what, d) in &mut doms {
                 d.begin_step();
-                let info = d.end_step().unwrap_or_else(|e| panic!("{what}: {e}"));
+                let info = d.end_step(false).unwrap_or_else(|e| panic!("{what}: {e}"));
                 if info.rebuilt {
                     through += assert_lists_are_minimum_image(d, &format!("{what} step {step}"));
                     builds += 1;

@@ -144,6 +144,41 @@ fn rebuild_timing_does_not_change_physics() {
 }
 
 #[test]
+fn the_force_pass_doing_the_next_drift_changes_nothing() {
+    // The run driver has a step's force pass do the next step's opening kick and drift when
+    // nothing reads the state in between (`Domain::end_step`): sampled at every step the run
+    // never fuses them, sampled every 500 steps it fuses all the others. The same end state,
+    // on one rank and on two; and the run's own rebuild count.
+    let (mut seen, mut integrate) = (Vec::new(), Vec::new());
+    for every in ["2e-6", "1e-3"] {
+        for ranks in ["1", "2"] {
+            let sc = drop_scene(&[
+                &format!("output.every={every}"),
+                &format!("balance.ranks={ranks}"),
+                "end_time=0.04",
+            ]);
+            let out = run_quiet(&sc).expect("stable");
+            assert_eq!(out.summary.steps, 20_000);
+            let contacts = out.summary.metrics["contacts"];
+            assert!(contacts > 150.0, "contact-rich: {contacts}");
+            let integrate_s = out.summary.stage_integrate_s;
+            seen.push((every, ranks, out.summary.state_digest, out.summary.rebuilds));
+            integrate.push(integrate_s);
+        }
+    }
+    // The fused runs did run fused: their integration stage (booked only where the opening
+    // kick and drift run by themselves) saw 40 of the 20 000 steps, not all.
+    assert!(
+        integrate[2] < integrate[0] && integrate[3] < integrate[1],
+        "no step fused: integration seconds {integrate:?}"
+    );
+    assert!(
+        seen.iter().all(|s| (&s.2, s.3) == (&seen[0].2, seen[0].3)),
+        "fusing the drift changed the run: {seen:?}"
+    );
+}
+
+#[test]
 fn runaway_is_reported_with_step_and_particle() {
     let text = SceneToml::new("runaway", 1e-6, 1e-3)
         .key("gravity", [0.0; 3])

@@ -39,6 +39,7 @@ impl KickCheck {
             kinetic: 0.0,
             mass: 0.0,
             deep: 0.0,
+            moved2: None,
         }
     }
 
@@ -57,6 +58,7 @@ impl KickCheck {
                 kinetic: a.kinetic + b.kinetic,
                 mass: a.mass + b.mass,
                 deep: a.deep.max(b.deep),
+                moved2: None,
             }
         })
     }

@@ -122,6 +122,18 @@ impl PairKernel {
     }
 }
 
+/// The closing half kick fused into the force stage (`compute`): gravity and dt/2, and with
+/// `drift = Some(dt)` the next step's opening half kick and drift as well, in the same pass
+/// (what `integrate::kick_drift` would do at the next step's start, the same operations in
+/// the same order: the same bits). A driver asks for the drift only when nothing reads the
+/// state between the two steps (`Domain::end_step`).
+#[derive(Clone, Copy, Debug)]
+pub struct Kick {
+    pub gravity: V3,
+    pub half_dt: f64,
+    pub drift: Option<f64>,
+}
+
 /// Work counters of one force evaluation.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ForceStats {
@@ -133,7 +145,7 @@ pub struct ForceStats {
 /// Computes forces and torques on every owned particle of `p`, with rolling law `R` and
 /// tangential law `T` (both compile-time: a law a scene does not use is not in the loop).
 ///
-/// With `kick = Some((gravity, dt/2))` it also applies the step's closing half kick to each
+/// With `kick` it also applies the step's closing half kick to each
 /// particle as soon as its force is summed, and returns the blow-up check figures: one pass
 /// over the particle arrays instead of two. The arithmetic is exactly that of
 /// a separate half kick followed by a check pass (same operations, same order), and it is
@@ -146,7 +158,7 @@ pub fn compute<R: Rolling, T: Tangential>(
     walls: &[Wall],
     frames: &[WallFrame],
     dt: f64,
-    kick: Option<(V3, f64)>,
+    kick: Option<Kick>,
 ) -> (ForceStats, Option<KickCheck>) {
     // Periodic images are a compile-time choice too: a scene without periodic axes has no
     // slot shifts and runs the loop without them.
@@ -163,7 +175,7 @@ pub fn compute_using<R: Rolling, T: Tangential>(
     walls: &[Wall],
     frames: &[WallFrame],
     dt: f64,
-    kick: Option<(V3, f64)>,
+    kick: Option<Kick>,
 ) -> (ForceStats, Option<KickCheck>) {
     // The pair pass adds into every particle's force and torque (a ghost's are scratch),
     // from zero: the opening kick left the owned ones so (`Particles::sums_zero`).
@@ -204,7 +216,7 @@ type WallArgs<'a> = (
     &'a [Wall],
     &'a [WallFrame],
     f64,
-    Option<(V3, f64)>,
+    Option<Kick>,
     ForceStats,
     f64,
 );
@@ -600,12 +612,13 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
     walls: &[Wall],
     frames: &[WallFrame],
     dt: f64,
-    kick: Option<(V3, f64)>,
+    kick: Option<Kick>,
     mut stats: ForceStats,
     mut deep: f64,
 ) -> (ForceStats, Option<KickCheck>) {
     // Blow-up check figures of the fused kick (four independent max lanes).
     let mut vmax = [0.0f64; 4];
+    let mut moved = [0.0f64; 4];
     let mut bad = false;
     let (mut ke, mut mass) = (0.0f64, 0.0f64);
     for i in 0..p.n_owned {
@@ -661,13 +674,11 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
                 t += out.m_roll;
             }
         }
-        p.force[i] = f;
-        p.torque[i] = t;
-        if let Some((gravity, half_dt)) = kick {
-            let v = p.vel[i] + (f * p.inv_mass[i] + gravity) * half_dt;
-            p.vel[i] = v;
-            let w = p.omega[i] + t * (p.inv_inertia[i] * half_dt);
-            p.omega[i] = w;
+        if let Some(k) = kick {
+            let a = (f * p.inv_mass[i] + k.gravity) * k.half_dt;
+            let b = t * (p.inv_inertia[i] * k.half_dt);
+            let v = p.vel[i] + a;
+            let w = p.omega[i] + b;
             let (v2, w2) = (v.norm_squared(), w.norm_squared() * ri * ri);
             let s2 = v2 + w2;
             bad |= s2.is_nan();
@@ -675,7 +686,25 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
             vmax[l] = if s2 > vmax[l] { s2 } else { vmax[l] };
             ke += mi * (v2 + 0.4 * w2);
             mass += mi;
+            if let Some(dt) = k.drift {
+                // The next step's opening kick with the same force (hence the same a and b)
+                // and its drift, as `integrate::kick_drift` computes them; the sums left zero.
+                let v = v + a;
+                p.vel[i] = v;
+                p.omega[i] = w + b;
+                p.force[i] = V3::zeros();
+                p.torque[i] = V3::zeros();
+                let x = p.pos[i] + v * dt;
+                p.pos[i] = x;
+                let d2 = (x - p.ref_pos[i]).norm_squared();
+                moved[l] = if d2 > moved[l] { d2 } else { moved[l] };
+                continue;
+            }
+            p.vel[i] = v;
+            p.omega[i] = w;
         }
+        p.force[i] = f;
+        p.torque[i] = t;
     }
     let check = kick.map(|_| KickCheck {
         vmax2: if bad {
@@ -686,7 +715,13 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
         kinetic: 0.5 * ke,
         mass,
         deep,
+        moved2: kick
+            .and_then(|k| k.drift)
+            .map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
     });
+    if kick.is_some_and(|k| k.drift.is_some()) {
+        p.sums_zero = true;
+    }
     (stats, check)
 }
 
@@ -820,7 +855,11 @@ mod tests {
                 })
                 .collect();
         }
-        let kick = Some((V3::new(0.0, 0.0, -9.81), 0.5e-6));
+        let kick = Some(Kick {
+            gravity: V3::new(0.0, 0.0, -9.81),
+            half_dt: 0.5e-6,
+            drift: None,
+        });
         let mut reference = None;
         for kernel in PairKernel::ALL.into_iter().filter(|k| k.available()) {
             let (mut c, mut p) = (c0.clone(), p0.clone());
@@ -864,6 +903,67 @@ mod tests {
                 ),
             }
         }
+    }
+
+    /// The next step's opening kick and drift fused into the force pass give the bits of the
+    /// closing kick followed by `integrate::kick_drift`, and its displacement.
+    #[test]
+    fn the_fused_drift_gives_the_bits_of_a_separate_kick_and_drift() {
+        let t = table([RollingLaw::Constant; 2]);
+        let (c0, mut p0) = store(11, t.keeps_rolling_spring());
+        let mut rng = Rng::new(3);
+        for k in 0..p0.n_owned {
+            p0.ref_pos[k] = p0.pos[k] + V3::new(rng.uniform(-1e-5, 1e-5), 0.0, 0.0);
+        }
+        let (g, h, dt) = (V3::new(0.0, 0.0, -9.81), 0.5e-6, 1e-6);
+        let kick = |drift| {
+            Some(Kick {
+                gravity: g,
+                half_dt: h,
+                drift,
+            })
+        };
+        let kernel = PairKernel::current();
+        let (mut c1, mut p1) = (c0.clone(), p0.clone());
+        let (_, k1) = compute_using::<ConstantRolling, HistoryTangential>(
+            kernel,
+            &mut c1,
+            &mut p1,
+            &t,
+            &[],
+            &[],
+            dt,
+            kick(None),
+        );
+        let d2 = crate::dem::integrate::kick_drift(&mut p1, g, h, dt);
+        let (mut c2, mut p2) = (c0.clone(), p0.clone());
+        let (_, k2) = compute_using::<ConstantRolling, HistoryTangential>(
+            kernel,
+            &mut c2,
+            &mut p2,
+            &t,
+            &[],
+            &[],
+            dt,
+            kick(Some(dt)),
+        );
+        let (k1, k2) = (k1.expect("kick"), k2.expect("kick"));
+        assert_eq!(k1.moved2, None);
+        assert_eq!(k2.moved2.map(f64::to_bits), Some(d2.to_bits()));
+        assert!(d2 > 0.0);
+        assert_eq!(k1.vmax2.to_bits(), k2.vmax2.to_bits());
+        assert_eq!(k1.kinetic.to_bits(), k2.kinetic.to_bits());
+        let n = p1.n_owned;
+        for (a, b) in [
+            (&p1.pos, &p2.pos),
+            (&p1.vel, &p2.vel),
+            (&p1.omega, &p2.omega),
+            (&p1.force, &p2.force),
+            (&p1.torque, &p2.torque),
+        ] {
+            assert_eq!(bits(&a[..n]), bits(&b[..n]));
+        }
+        assert!(p1.sums_zero && p2.sums_zero);
     }
 
     #[test]

@@ -4,8 +4,12 @@
 //!
 //! A step streams the particle arrays twice: `kick_drift` here (opening half kick, drift and
 //! the displacement check), and the force stage, which applies the closing half kick and the
-//! blow-up check as it finishes each particle (`forces::compute`). Max reductions use four
-//! independent lanes, keeping their latency chain off the critical path.
+//! blow-up check as it finishes each particle (`forces::compute`). Once: when nothing reads
+//! the state between two steps (no sample, frame, checkpoint or insertion), the run driver
+//! has the force stage do the next step's opening kick and drift as well, with the same
+//! operations in the same order (`forces::Kick::drift`, `Domain::end_step`), and the next
+//! step skips `kick_drift`. Max reductions use four independent lanes, keeping their latency
+//! chain off the critical path.
 
 use super::particles::{Particles, V3};
 
@@ -22,6 +26,10 @@ pub struct KickCheck {
     /// particle is passing through another or through a wall (a contact far too soft for
     /// its impact). The step then fails (`TroubleKind::Penetration`).
     pub deep: f64,
+    /// With the next step's opening kick and drift fused in (`forces::Kick::drift`): the
+    /// largest squared displacement since the last build after that drift, what
+    /// `kick_drift` returns; None otherwise. Each store's own: a driver reduces it apart.
+    pub moved2: Option<f64>,
 }
 
 /// The opening half kick and the drift in one pass (what a step does first): the arrays are

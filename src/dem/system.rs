@@ -14,7 +14,7 @@ use super::contact::{
     ConstantRolling, DynRolling, EpsdRolling, HistoryTangential, NoRolling, NoTangential,
     Tangential, ViscousRolling,
 };
-use super::forces::{self, ForceStats};
+use super::forces::{self, ForceStats, Kick};
 use super::integrate::{self, KickCheck};
 use super::material::{PairTable, RollingLaw, TangentialModel};
 use super::memory::{part, Part};
@@ -244,6 +244,12 @@ impl Store {
     /// squared displacement since the last build.
     pub fn kick_drift(&mut self, phys: &Physics) -> f64 {
         let d2 = integrate::kick_drift(&mut self.p, phys.gravity, 0.5 * phys.dt, phys.dt);
+        self.wrap(phys, d2)
+    }
+
+    /// After a drift: the particles through a periodic face put back in the box, and the
+    /// displacement `d2` of the drift made infinite if any was.
+    fn wrap(&mut self, phys: &Physics, d2: f64) -> f64 {
         match &phys.periodic {
             None => d2,
             Some(per) => {
@@ -347,15 +353,34 @@ impl Store {
     /// Forces and the closing half kick in one pass (see `forces::compute`); returns the
     /// figures of the blow-up check (`integrate::KickCheck`).
     pub fn forces_kick(&mut self, phys: &Physics, frames: &[WallFrame]) -> (ForceStats, KickCheck) {
-        let (st, k) = self.forces_impl(phys, frames, Some((phys.gravity, 0.5 * phys.dt)));
-        (st, k.expect("kick requested"))
+        self.forces_kick_then(phys, frames, false)
+    }
+
+    /// `forces_kick`, and with `drift` the next step's opening kick and drift in the same
+    /// pass (`forces::Kick::drift`; periodic wraps as in `kick_drift`): the check's `moved2`
+    /// is then what `kick_drift` would have returned at the next step's start.
+    pub fn forces_kick_then(
+        &mut self,
+        phys: &Physics,
+        frames: &[WallFrame],
+        drift: bool,
+    ) -> (ForceStats, KickCheck) {
+        let kick = Kick {
+            gravity: phys.gravity,
+            half_dt: 0.5 * phys.dt,
+            drift: drift.then_some(phys.dt),
+        };
+        let (st, k) = self.forces_impl(phys, frames, Some(kick));
+        let mut k = k.expect("kick requested");
+        k.moved2 = k.moved2.map(|d2| self.wrap(phys, d2));
+        (st, k)
     }
 
     fn forces_impl(
         &mut self,
         phys: &Physics,
         frames: &[WallFrame],
-        kick: Option<(V3, f64)>,
+        kick: Option<Kick>,
     ) -> (ForceStats, Option<KickCheck>) {
         match phys.table.tangential() {
             TangentialModel::History => self.forces_with::<HistoryTangential>(phys, frames, kick),
@@ -367,7 +392,7 @@ impl Store {
         &mut self,
         phys: &Physics,
         frames: &[WallFrame],
-        kick: Option<(V3, f64)>,
+        kick: Option<Kick>,
     ) -> (ForceStats, Option<KickCheck>) {
         let (c, p, t, w, dt) = (
             &mut self.contacts,

@@ -276,6 +276,9 @@ pub struct Domain<T: Transport = InProcess> {
     wall_travel: f64,
     /// Lists are stale (insertion, start): the next step must rebuild.
     dirty: bool,
+    /// The last step's force pass did this step's opening kick and drift too
+    /// (`end_step(true)`): the state is half a step on, and `begin_step` skips them.
+    drifted: bool,
     rebuild_due: bool,
     /// The next rebuild belongs to a rebalance: its migration and rebuild time are booked on
     /// the balancing event, not on the step.
@@ -334,6 +337,7 @@ impl<T: Transport> Domain<T> {
             frames,
             wall_travel: 0.0,
             dirty: true,
+            drifted: false,
             rebuild_due: true,
             lb_pending: false,
             crew,
@@ -375,6 +379,7 @@ impl<T: Transport> Domain<T> {
     /// its cells). The lists are rebuilt at the next step, after the drift; the new particles
     /// start with zero force, as in `DemSystem::insert`.
     pub fn insert(&mut self, states: &[ParticleState]) {
+        self.between_steps();
         if states.is_empty() {
             return;
         }
@@ -409,17 +414,34 @@ impl<T: Transport> Domain<T> {
             });
             self.exchange();
         }
-        self.final_phase(built, false);
+        self.final_phase(built, false, false);
     }
 
-    /// First half of a step: kick, drift, and (speculatively) the ghost kinematics. Decides
-    /// from the global maximum displacement whether this step rebuilds.
+    /// Whether the last step did the next one's opening kick and drift (`end_step(true)`):
+    /// the state is then half a step on, and nothing may read it.
+    pub fn drifted(&self) -> bool {
+        self.drifted
+    }
+
+    /// Asserts that the state is a step's end, not half a step on (`drifted`): a reader
+    /// the caller of `end_step(true)` forgot.
+    fn between_steps(&self) {
+        assert!(
+            !self.drifted,
+            "the state read half a step on: the last end_step drifted the next step"
+        );
+    }
+
+    /// First half of a step: kick, drift (unless the last step's force pass did them,
+    /// `end_step(true)`), and (speculatively) the ghost kinematics. Decides from the global
+    /// maximum displacement whether this step rebuilds.
     pub fn begin_step(&mut self) {
         self.step += 1;
         self.time = self.step as f64 * self.phys.dt;
         self.frames = self.phys.frames(self.time);
         self.wall_travel += self.phys.wall_step_travel();
         let dirty = self.dirty;
+        let drifted = std::mem::take(&mut self.drifted);
         let clock = self.clock;
         let phys = &self.phys;
         // The last step's heaviest ranks are handed out first in this step's phases.
@@ -431,8 +453,10 @@ impl<T: Transport> Domain<T> {
             r.lb_rebuild_s = 0.0;
             r.lb_migrants = 0;
             r.lb_rebuilt = 0;
-            r.d2 = r.store.kick_drift(phys);
-            r.work.stages.integrate += lap.lap();
+            if !drifted {
+                r.d2 = r.store.kick_drift(phys);
+                r.work.stages.integrate += lap.lap();
+            }
             if !dirty {
                 r.apply_needed();
                 r.pack_kinematics();
@@ -523,7 +547,14 @@ impl<T: Transport> Domain<T> {
     }
 
     /// Second half of a step: ghost update or rebuild, forces, closing kick, global check.
-    pub fn end_step(&mut self) -> Result<StepInfo, NumericalError> {
+    ///
+    /// With `drift_next` the force pass also does the next step's opening kick and drift
+    /// (`forces::Kick::drift`: one pass over the arrays instead of two, the same bits); the
+    /// caller promises that nothing reads or changes the state before the next
+    /// `begin_step` (no output, insertion, checkpoint or gather: those assert). A rebuild
+    /// while a trace records keeps the drift apart: the trace reads the positions of the
+    /// build after it.
+    pub fn end_step(&mut self, drift_next: bool) -> Result<StepInfo, NumericalError> {
         let mut info = StepInfo::default();
         let built = self.rebuild_due;
         if built {
@@ -532,7 +563,9 @@ impl<T: Transport> Domain<T> {
         } else {
             self.exchange();
         }
-        self.final_phase(built, true);
+        let drift = drift_next && !(built && self.trace.is_some());
+        self.final_phase(built, true, drift);
+        self.drifted = drift;
         // One allgather of each rank's check figures instead of four reductions (under MPI
         // each collective is a synchronisation), folded in rank order: every process reaches
         // the same verdict.
@@ -553,6 +586,7 @@ impl<T: Transport> Domain<T> {
                 kinetic: rd.f64(),
                 mass: rd.f64(),
                 deep: rd.f64(),
+                moved2: None,
             }
         }));
         if let Some(iv) = self.trace.as_mut() {
@@ -731,7 +765,7 @@ impl<T: Transport> Domain<T> {
     }
 
     /// Ghost unpack (and list build after a rebuild), forces, and the closing kick.
-    fn final_phase(&mut self, built: bool, kick: bool) {
+    fn final_phase(&mut self, built: bool, kick: bool, drift: bool) {
         let lb = std::mem::take(&mut self.lb_pending) && built;
         let clock = self.clock;
         let (phys, ngrid, frames, decomp) =
@@ -756,7 +790,7 @@ impl<T: Transport> Domain<T> {
                 r.unpack_kinematics();
                 r.work.stages.exchange += lap.lap();
             }
-            r.forces_kick(phys, frames, kick);
+            r.forces_kick(phys, frames, kick, drift);
             r.work.stages.forces += lap.lap();
             r.work.cpu_s = r.work.stages.total();
             r.work.owned = r.store.p.n_owned;
@@ -777,11 +811,13 @@ impl<T: Transport> Domain<T> {
 
     /// The owned particles of every hosted rank, one store per rank (rank order).
     pub fn stores(&self) -> Vec<&Particles> {
+        self.between_steps();
         self.ranks.iter().map(|r| &r.store.p).collect()
     }
 
     /// Every particle's state, sorted by id (a gather; for output and tests).
     pub fn gather_states(&self) -> Vec<ParticleState> {
+        self.between_steps();
         // Sorting small (id, rank, slot) keys and building each state once in that order is
         // several times cheaper than sorting the states themselves, which at a million
         // particles are 100 MB moved around at every sample. Ids are unique, so the order is
@@ -841,6 +877,7 @@ impl<T: Transport> Domain<T> {
     /// Every particle's state over all ranks, sorted by id, on every process (collective
     /// under MPI; `gather_states` when every rank is hosted here).
     pub fn all_states(&mut self) -> Vec<ParticleState> {
+        self.between_steps();
         if !self.distributed() {
             return self.gather_states();
         }

@@ -457,9 +457,20 @@ impl Rank {
     /// check (largest squared speed, kinetic energy and mass) for the global reduction: the
     /// energy bound is checked on the sums over all ranks, not per store, so whether a run
     /// fails cannot depend on the decomposition.
-    pub(super) fn forces_kick(&mut self, phys: &Physics, frames: &[WallFrame], kick: bool) {
+    /// With `drift` also the next step's opening kick and drift, leaving their displacement
+    /// in `d2` (`Store::forces_kick_then`).
+    pub(super) fn forces_kick(
+        &mut self,
+        phys: &Physics,
+        frames: &[WallFrame],
+        kick: bool,
+        drift: bool,
+    ) {
         if kick {
-            let (forces, k) = self.store.forces_kick(phys, frames);
+            let (forces, k) = self.store.forces_kick_then(phys, frames, drift);
+            if let Some(d2) = k.moved2 {
+                self.d2 = d2;
+            }
             self.forces = forces;
             self.vmax2 = k.vmax2;
             self.kinetic = k.kinetic;

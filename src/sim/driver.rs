@@ -220,7 +220,19 @@ pub fn run_with<T: Transport>(
     let hosted = sim.dom.ranks.len();
     let loop_start = Instant::now();
     for step in first..=total {
-        sim.step()?;
+        // Whether anything below reads the state after this step: if not, its force pass
+        // does the next step's opening kick and drift too (`Domain::end_step`). Under MPI the
+        // signal is read at sampling steps only, which read the state anyway.
+        let read = step == total
+            || step % sample_every == 0
+            || (trace_every > 0 && step % trace_every == 0)
+            || (vtu_on && step % vtu_every == 0)
+            || (ck_every > 0 && step % ck_every == 0)
+            || pictures
+                .first()
+                .is_some_and(|&t| step as f64 * dt >= t - 0.5 * dt)
+            || (!sim.dom.distributed() && crate::util::signal::checkpoint_requested());
+        sim.step_then(!read)?;
         if trace_every > 0 && (step % trace_every == 0 || step == total) {
             intervals.extend(sim.dom.trace_close());
         }
@@ -248,7 +260,8 @@ pub fn run_with<T: Transport>(
                 sim.dom.transport.max(&vec![flag; hosted]) > 0.0
             }
         } else {
-            crate::util::signal::checkpoint_requested()
+            // A request that came after this step drifted the next is taken at the next.
+            crate::util::signal::checkpoint_requested() && !sim.dom.drifted()
         };
         if stop || (ck_every > 0 && step % ck_every == 0 && step < total) {
             let path = checkpoint::path_for(&ck_dir, &scene.stem, step);

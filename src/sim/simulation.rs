@@ -222,6 +222,14 @@ impl<'a, T: Transport> Simulation<'a, T> {
 
     /// One time step (insertion, balancing if due, the physics).
     pub fn step(&mut self) -> Result<StepOutcome, SimError> {
+        self.step_then(false)
+    }
+
+    /// `step`, and with `drift_next` the next step's opening kick and drift fused into this
+    /// one's force pass (`Domain::end_step`): the caller promises to read and write nothing
+    /// of the state before the next step (no sample, frame, picture, trace interval or
+    /// checkpoint). An insertion due at the next step keeps them apart here.
+    pub fn step_then(&mut self, drift_next: bool) -> Result<StepOutcome, SimError> {
         let step = self.dom.step + 1;
         self.insert_due(step)?;
         self.ledger.particle_steps += self.dom.n_particles() as u64;
@@ -257,7 +265,8 @@ impl<'a, T: Transport> Simulation<'a, T> {
                 event = Some(rb.event);
             }
         }
-        let info = self.dom.end_step().map_err(SimError::Numerical)?;
+        let drift_next = drift_next && !self.inserter.is_due(step + 1, self.scene.phys.dt);
+        let info = self.dom.end_step(drift_next).map_err(SimError::Numerical)?;
         let rows = rank_rows(&mut self.dom, partition_s);
         if let Some(ev) = event.as_mut() {
             ev.migrated_particles = info.migrated;
