@@ -18,7 +18,7 @@ use super::contact::{
     hertz_mindlin, hertz_mindlin_lanes, ContactInput, History, HistoryLanes, InputLanes, PairLanes,
     Rolling, Tangential,
 };
-use super::integrate::KickCheck;
+use super::integrate::{self, KickCheck};
 use super::lanes::{Lanes, V3L};
 use super::material::PairTable;
 use super::neighbour::Contacts;
@@ -616,6 +616,7 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
     mut stats: ForceStats,
     mut deep: f64,
 ) -> (ForceStats, Option<KickCheck>) {
+    let drift = kick.and_then(|k| k.drift);
     // Blow-up check figures of the fused kick (four independent max lanes).
     let mut vmax = [0.0f64; 4];
     let mut moved = [0.0f64; 4];
@@ -686,17 +687,10 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
             vmax[l] = if s2 > vmax[l] { s2 } else { vmax[l] };
             ke += mi * (v2 + 0.4 * w2);
             mass += mi;
-            if let Some(dt) = k.drift {
-                // The next step's opening kick with the same force (hence the same a and b)
-                // and its drift, as `integrate::kick_drift` computes them; the sums left zero.
-                let v = v + a;
-                p.vel[i] = v;
-                p.omega[i] = w + b;
-                p.force[i] = V3::zeros();
-                p.torque[i] = V3::zeros();
-                let x = p.pos[i] + v * dt;
-                p.pos[i] = x;
-                let d2 = (x - p.ref_pos[i]).norm_squared();
+            if let Some(dt) = drift {
+                // The next step's opening kick with the same force (hence the same a and b,
+                // what `integrate::kick_drift` adds) and its drift; the sums left zero.
+                let d2 = integrate::drift(p, i, v + a, w + b, dt);
                 moved[l] = if d2 > moved[l] { d2 } else { moved[l] };
                 continue;
             }
@@ -715,11 +709,9 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
         kinetic: 0.5 * ke,
         mass,
         deep,
-        moved2: kick
-            .and_then(|k| k.drift)
-            .map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
+        moved2: drift.map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
     });
-    if kick.is_some_and(|k| k.drift.is_some()) {
+    if drift.is_some() {
         p.sums_zero = true;
     }
     (stats, check)
@@ -924,29 +916,23 @@ mod tests {
             })
         };
         let kernel = PairKernel::current();
-        let (mut c1, mut p1) = (c0.clone(), p0.clone());
-        let (_, k1) = compute_using::<ConstantRolling, HistoryTangential>(
-            kernel,
-            &mut c1,
-            &mut p1,
-            &t,
-            &[],
-            &[],
-            dt,
-            kick(None),
-        );
+        let run = |drift| {
+            let (mut c, mut p) = (c0.clone(), p0.clone());
+            let (_, k) = compute_using::<ConstantRolling, HistoryTangential>(
+                kernel,
+                &mut c,
+                &mut p,
+                &t,
+                &[],
+                &[],
+                dt,
+                kick(drift),
+            );
+            (p, k)
+        };
+        let (mut p1, k1) = run(None);
         let d2 = crate::dem::integrate::kick_drift(&mut p1, g, h, dt);
-        let (mut c2, mut p2) = (c0.clone(), p0.clone());
-        let (_, k2) = compute_using::<ConstantRolling, HistoryTangential>(
-            kernel,
-            &mut c2,
-            &mut p2,
-            &t,
-            &[],
-            &[],
-            dt,
-            kick(Some(dt)),
-        );
+        let (p2, k2) = run(Some(dt));
         let (k1, k2) = (k1.expect("kick"), k2.expect("kick"));
         assert_eq!(k1.moved2, None);
         assert_eq!(k2.moved2.map(f64::to_bits), Some(d2.to_bits()));

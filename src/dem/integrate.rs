@@ -44,16 +44,27 @@ pub fn kick_drift(p: &mut Particles, gravity: V3, half_dt: f64, dt: f64) -> f64 
     let mut m = [0.0f64; 4];
     for k in 0..n {
         let v = p.vel[k] + (p.force[k] * p.inv_mass[k] + gravity) * half_dt;
-        p.vel[k] = v;
-        p.omega[k] += p.torque[k] * (p.inv_inertia[k] * half_dt);
-        p.force[k] = V3::zeros();
-        p.torque[k] = V3::zeros();
-        let x = p.pos[k] + v * dt;
-        p.pos[k] = x;
-        let d2 = (x - p.ref_pos[k]).norm_squared();
+        let w = p.omega[k] + p.torque[k] * (p.inv_inertia[k] * half_dt);
+        let d2 = drift(p, k, v, w, dt);
         let l = k & 3;
         m[l] = if d2 > m[l] { d2 } else { m[l] };
     }
     p.sums_zero = true;
     m[0].max(m[1]).max(m[2].max(m[3]))
+}
+
+/// Particle k after its opening half kick (`v`, `w`: its new velocity and spin): both stored,
+/// its force and torque zeroed (read for the last time), its drift; returns its squared
+/// displacement since the last build. The one body of the drift, for `kick_drift` and for
+/// the force pass that does the next step's opening kick itself (`forces::Kick::drift`), so
+/// the two give the same bits by construction.
+#[inline(always)]
+pub fn drift(p: &mut Particles, k: usize, v: V3, w: V3, dt: f64) -> f64 {
+    p.vel[k] = v;
+    p.omega[k] = w;
+    p.force[k] = V3::zeros();
+    p.torque[k] = V3::zeros();
+    let x = p.pos[k] + v * dt;
+    p.pos[k] = x;
+    (x - p.ref_pos[k]).norm_squared()
 }

@@ -37,7 +37,8 @@ pub struct Particles {
     pub inv_mass: Vec<f64>,
     pub inv_inertia: Vec<f64>,
     /// Whether every owned particle's force and torque are zero: set by the opening kick
-    /// (`integrate::kick_drift`), which reads them for the last time and zeroes them, cleared
+    /// (`integrate::kick_drift`, or the force pass that does it, `forces::Kick::drift`), which
+    /// reads them for the last time and zeroes them, cleared
     /// by the force pass, which then only zeroes the ghosts' (else all) before it sums.
     /// Particles added or moved keep it true (they come with zeros).
     pub sums_zero: bool,

@@ -220,27 +220,28 @@ pub fn run_with<T: Transport>(
     let hosted = sim.dom.ranks.len();
     let loop_start = Instant::now();
     for step in first..=total {
-        // Whether anything below reads the state after this step: if not, its force pass
-        // does the next step's opening kick and drift too (`Domain::end_step`). Under MPI the
-        // signal is read at sampling steps only, which read the state anyway.
-        let read = step == total
-            || step % sample_every == 0
-            || (trace_every > 0 && step % trace_every == 0)
-            || (vtu_on && step % vtu_every == 0)
-            || (ck_every > 0 && step % ck_every == 0)
-            || pictures
-                .first()
-                .is_some_and(|&t| step as f64 * dt >= t - 0.5 * dt)
-            || (!sim.dom.distributed() && crate::util::signal::checkpoint_requested());
+        // What reads the state after this step, decided before it: when nothing does, its
+        // force pass does the next step's opening kick and drift too (`Domain::end_step`).
+        // Under MPI the signal is read at sampling steps only, which read the state anyway.
+        let sample = step % sample_every == 0 || step == total;
+        let trace_end = trace_every > 0 && (step % trace_every == 0 || step == total);
+        let frame = vtu_on && (step % vtu_every == 0 || step == total);
+        let scheduled_ck = ck_every > 0 && step % ck_every == 0 && step < total;
+        let picture = pictures
+            .first()
+            .is_some_and(|&t| step as f64 * dt >= t - 0.5 * dt);
+        let signal = !sim.dom.distributed() && crate::util::signal::checkpoint_requested();
+        let read =
+            step == total || sample || trace_end || frame || scheduled_ck || picture || signal;
         sim.step_then(!read)?;
-        if trace_every > 0 && (step % trace_every == 0 || step == total) {
+        if trace_end {
             intervals.extend(sim.dom.trace_close());
         }
-        if step % sample_every == 0 || step == total {
+        if sample {
             records.push(sim.record(start.elapsed().as_secs_f64()));
             progress.update(step, total, sim.dom.time, sim.dom.n_particles());
         }
-        if vtu_on && (step % vtu_every == 0 || step == total) {
+        if frame {
             sim.write_frame(vtu.as_mut(), grid_series.as_mut())
                 .map_err(SimError::Io)?;
         }
@@ -263,7 +264,7 @@ pub fn run_with<T: Transport>(
             // A request that came after this step drifted the next is taken at the next.
             crate::util::signal::checkpoint_requested() && !sim.dom.drifted()
         };
-        if stop || (ck_every > 0 && step % ck_every == 0 && step < total) {
+        if stop || scheduled_ck {
             let path = checkpoint::path_for(&ck_dir, &scene.stem, step);
             let t0 = Instant::now();
             let trace = (trace_every > 0).then(|| TraceState {
