@@ -279,7 +279,7 @@ enum Cmd {
         /// The cases file (with --scenes).
         #[arg(long, default_value = "experiments/validation/cases.toml")]
         cases: PathBuf,
-        /// Only the cases whose name contains this (with --scenes).
+        /// Only the case of this name, or if none has it the cases whose name contains it (with --scenes).
         #[arg(long)]
         only: Option<String>,
         /// Where the results go (with --scenes): CSV, PNG and summary.json.

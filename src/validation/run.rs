@@ -58,8 +58,8 @@ fn within(case: String, range: [f64; 2], measured: f64) -> Row {
     )
 }
 
-/// Runs the cases (those whose name contains `only`, when given) and writes their results
-/// under `out`.
+/// Runs the cases (when `only` is given: the case of that name, or if none has it, those
+/// whose name contains it) and writes their results under `out`.
 pub fn run(
     cases: &CasesFile,
     only: Option<&str>,
@@ -72,8 +72,16 @@ pub fn run(
         files: Vec::new(),
         seconds: Vec::new(),
     };
+    // A case's name may be a part of another's (`hopper-anand2008` and its periodic
+    // variant): the exact name picks that case alone.
+    let exact = only.filter(|s| cases.cases.iter().any(|c| c.name == *s));
     for case in &cases.cases {
-        if only.is_some_and(|s| !case.name.contains(s)) {
+        let picked = match (exact, only) {
+            (Some(s), _) => case.name == s,
+            (None, Some(s)) => case.name.contains(s),
+            (None, None) => true,
+        };
+        if !picked {
             continue;
         }
         let start = Instant::now();
@@ -144,8 +152,11 @@ fn simulate(
     let mut series = Vec::new();
     let mut shown = 0;
     for s in 1..=total {
-        sim.step()?;
-        if s % every == 0 || s == total {
+        let sample = s % every == 0 || s == total;
+        // Between two samples nothing reads the state: this step's force pass may do the
+        // next one's opening kick and drift (the same bits, one pass over the arrays less).
+        sim.step_then(!sample)?;
+        if sample {
             let rec = sim.record(0.0);
             let mut p = Particles::default();
             for st in sim.dom.all_states() {
