@@ -1,8 +1,7 @@
 //! The force stage: every listed pair computed once, in slot order, and added to both its
-//! particles as it is computed; as soon as no later slot touches a particle, it adds its
-//! wall contacts in wall order and takes its kick (`Finish`), inside the same pass. The slots
-//! run in the order of the sums (`dem::order`), so each particle's sum runs in its partners'
-//! order: that fixed order is what makes R ranks bit-identical to one.
+//! particles as it is computed; then every owned particle adds its wall contacts in wall
+//! order. The slots run in the order of the sums (`dem::order`), so each particle's sum runs
+//! in its partners' order: that fixed order is what makes R ranks bit-identical to one.
 //!
 //! The pair pass tests every slot's distance in slot order and lists the touching ones; then
 //! the list goes N at a time through the lane kernel (`contact::hertz_mindlin_lanes`, N
@@ -146,13 +145,12 @@ pub struct ForceStats {
 /// Computes forces and torques on every owned particle of `p`, with rolling law `R` and
 /// tangential law `T` (both compile-time: a law a scene does not use is not in the loop).
 ///
-/// With `kick` it also applies the step's closing half kick to each particle as soon as its
-/// force is summed (within the pair pass, once the slots reach its `Contacts::ready`), and
-/// returns the blow-up check figures: one pass over the particle arrays instead of two. The
-/// arithmetic is exactly that of a separate half kick followed by a check pass (same
-/// operations, same order, particles in index order), and it is safe to do in the loop: every
-/// slot of the particle was computed before, no later one reads it, and its wall contacts
-/// read only its own, not yet kicked, state.
+/// With `kick` it also applies the step's closing half kick to each
+/// particle as soon as its force is summed, and returns the blow-up check figures: one pass
+/// over the particle arrays instead of two. The arithmetic is exactly that of
+/// a separate half kick followed by a check pass (same operations, same order), and it is
+/// safe to do in the loop: every pair slot was computed before, and a particle's wall
+/// contacts read only its own, not yet kicked, velocity.
 pub fn compute<R: Rolling, T: Tangential>(
     c: &mut Contacts,
     p: &mut Particles,
@@ -185,31 +183,70 @@ pub fn compute_using<R: Rolling, T: Tangential>(
     p.force[from..].fill(V3::zeros());
     p.torque[from..].fill(V3::zeros());
     p.sums_zero = false;
-    let mut fin = Finish::new(table, walls, frames, dt, kick);
     let (contacts, deep) = if c.shift.is_empty() {
-        pair_pass::<R, T, false>(kernel, c, p, table, dt, &mut fin)
+        pair_pass::<R, T, false>(kernel, c, p, table, dt)
     } else {
-        pair_pass::<R, T, true>(kernel, c, p, table, dt, &mut fin)
+        pair_pass::<R, T, true>(kernel, c, p, table, dt)
     };
-    assert_eq!(fin.next, p.n_owned, "every owned particle finished");
-    if fin.drift.is_some() {
-        p.sums_zero = true;
-    }
     let stats = ForceStats {
         pairs_checked: c.pairs.len() as u64,
         contacts,
-        wall_contacts: fin.wall_contacts,
+        wall_contacts: 0,
     };
-    (stats, fin.check(deep))
+    let args = (c, p, table, walls, frames, dt, kick, stats, deep);
+    match kernel {
+        PairKernel::Scalar | PairKernel::Lanes4 => walls_kick::<R, T>(args),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `pair_pass` asserted that the CPU has AVX2.
+        PairKernel::Avx2 => unsafe { walls_kick_avx2::<R, T>(args) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `pair_pass` asserted that the CPU has AVX-512F.
+        PairKernel::Avx512 => unsafe { walls_kick_avx512::<R, T>(args) },
+        #[cfg(not(target_arch = "x86_64"))]
+        PairKernel::Avx2 | PairKernel::Avx512 => unreachable!("checked by available"),
+    }
 }
 
+/// What the wall pass and the kick need: the stores, the laws' inputs, the kick, and the pair
+/// pass's figures.
+type WallArgs<'a> = (
+    &'a mut Contacts,
+    &'a mut Particles,
+    &'a PairTable,
+    &'a [Wall],
+    &'a [WallFrame],
+    f64,
+    Option<Kick>,
+    ForceStats,
+    f64,
+);
+
+fn walls_kick<R: Rolling, T: Tangential>(a: WallArgs) -> (ForceStats, Option<KickCheck>) {
+    walls_and_kick::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
+}
+
+// The wall pass and the kick compiled with the pair kernel's instruction set too (the same
+// operations: three-component sums in wider registers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn walls_kick_avx2<R: Rolling, T: Tangential>(a: WallArgs) -> (ForceStats, Option<KickCheck>) {
+    walls_and_kick::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn walls_kick_avx512<R: Rolling, T: Tangential>(a: WallArgs) -> (ForceStats, Option<KickCheck>) {
+    walls_and_kick::<R, T>(a.0, a.1, a.2, a.3, a.4, a.5, a.6, a.7, a.8)
+}
+
+/// The pair pass with the kernel given; returns the touching contacts and the deepest
+/// overlap figure (`KickCheck::deep`).
 fn pair_pass<R: Rolling, T: Tangential, const PERIODIC: bool>(
     kernel: PairKernel,
     c: &mut Contacts,
     p: &mut Particles,
     table: &PairTable,
     dt: f64,
-    fin: &mut Finish,
 ) -> (u64, f64) {
     assert!(
         kernel.available(),
@@ -217,14 +254,14 @@ fn pair_pass<R: Rolling, T: Tangential, const PERIODIC: bool>(
         kernel.name()
     );
     match kernel {
-        PairKernel::Scalar => pairs_scalar::<R, T, PERIODIC>(c, p, table, dt, fin),
-        PairKernel::Lanes4 => pairs_lanes::<R, T, PERIODIC, 4>(c, p, table, dt, fin),
+        PairKernel::Scalar => pairs_scalar::<R, T, PERIODIC>(c, p, table, dt),
+        PairKernel::Lanes4 => pairs_lanes::<R, T, PERIODIC, 4>(c, p, table, dt),
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `available` checked above that the CPU has AVX2.
-        PairKernel::Avx2 => unsafe { pairs_avx2::<R, T, PERIODIC>(c, p, table, dt, fin) },
+        PairKernel::Avx2 => unsafe { pairs_avx2::<R, T, PERIODIC>(c, p, table, dt) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `available` checked above that the CPU has AVX-512F.
-        PairKernel::Avx512 => unsafe { pairs_avx512::<R, T, PERIODIC>(c, p, table, dt, fin) },
+        PairKernel::Avx512 => unsafe { pairs_avx512::<R, T, PERIODIC>(c, p, table, dt) },
         #[cfg(not(target_arch = "x86_64"))]
         PairKernel::Avx2 | PairKernel::Avx512 => unreachable!("checked by available"),
     }
@@ -241,9 +278,8 @@ fn pairs_avx2<R: Rolling, T: Tangential, const PERIODIC: bool>(
     p: &mut Particles,
     table: &PairTable,
     dt: f64,
-    fin: &mut Finish,
 ) -> (u64, f64) {
-    pairs_lanes::<R, T, PERIODIC, 4>(c, p, table, dt, fin)
+    pairs_lanes::<R, T, PERIODIC, 4>(c, p, table, dt)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -253,9 +289,8 @@ fn pairs_avx512<R: Rolling, T: Tangential, const PERIODIC: bool>(
     p: &mut Particles,
     table: &PairTable,
     dt: f64,
-    fin: &mut Finish,
 ) -> (u64, f64) {
-    pairs_lanes::<R, T, PERIODIC, 8>(c, p, table, dt, fin)
+    pairs_lanes::<R, T, PERIODIC, 8>(c, p, table, dt)
 }
 
 /// The distance test of slot `s`: the separation vector (across a periodic face: to the
@@ -311,11 +346,9 @@ fn pairs_scalar<R: Rolling, T: Tangential, const PERIODIC: bool>(
     p: &mut Particles,
     table: &PairTable,
     dt: f64,
-    fin: &mut Finish,
 ) -> (u64, f64) {
     let (mut contacts, mut deep) = (0u64, f64::NEG_INFINITY);
     for s in 0..c.pairs.len() {
-        fin.upto::<R, T>(c, p, s);
         let (d, d2, rsum) = separation::<PERIODIC>(c, p, s);
         if d2 >= rsum * rsum {
             if c.is_active(s) {
@@ -329,7 +362,6 @@ fn pairs_scalar<R: Rolling, T: Tangential, const PERIODIC: bool>(
         contacts += 1;
         deep = deep.max(pair_scalar::<R, T>(c, p, table, s, &d, d2, dt));
     }
-    fin.upto::<R, T>(c, p, usize::MAX);
     (contacts, deep)
 }
 
@@ -341,32 +373,22 @@ fn pairs_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     p: &mut Particles,
     table: &PairTable,
     dt: f64,
-    fin: &mut Finish,
 ) -> (u64, f64) {
     touching_slots::<PERIODIC>(c, p);
     let touching = std::mem::take(&mut c.touching);
     let mut deep = f64::NEG_INFINITY;
     let mut deep_l = Lanes::<N>::splat(f64::NEG_INFINITY);
-    // After each contact or chunk, the particles whose slots all come before the next
-    // touching one are finished (`Finish::upto`).
-    let next = |q: usize| touching.get(q).map_or(usize::MAX, |&s| s as usize);
     let mut chunks = touching.chunks_exact(N);
-    let mut q = 0;
     for chunk in &mut chunks {
         let slots: [usize; N] = std::array::from_fn(|l| chunk[l] as usize);
         let x = pair_lanes::<R, T, PERIODIC, N>(c, p, table, &slots, dt);
         deep_l = Lanes::select(x.gt(deep_l), x, deep_l);
-        q += N;
-        fin.upto::<R, T>(c, p, next(q));
     }
     for &s in chunks.remainder() {
         let s = s as usize;
         let (d, d2, _) = separation::<PERIODIC>(c, p, s);
         deep = deep.max(pair_scalar::<R, T>(c, p, table, s, &d, d2, dt));
-        q += 1;
-        fin.upto::<R, T>(c, p, next(q));
     }
-    fin.upto::<R, T>(c, p, usize::MAX);
     for x in deep_l.0 {
         deep = deep.max(x);
     }
@@ -580,77 +602,27 @@ fn add_pair(p: &mut Particles, a: usize, b: usize, f: &V3, t_lo: &V3, t_hi: &V3)
     p.torque[b] += t_hi;
 }
 
-/// The wall contacts and the kick of the owned particles, one at a time in index order as
-/// their pair sums complete (`Contacts::ready`), from inside the pair pass: the same
-/// operations in the same order as a pass over the particles after the pair pass (and so the
-/// same bits), with each particle's arrays still in cache from its pairs instead of streamed
-/// from memory a second time. A particle's wall contacts read only its own, not yet kicked,
-/// state, and no slot after its `ready` count reads it.
-struct Finish<'a> {
-    table: &'a PairTable,
-    walls: &'a [Wall],
-    frames: &'a [WallFrame],
+/// Every owned particle's wall contacts added to its pair sum, and the fused kick.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn walls_and_kick<R: Rolling, T: Tangential>(
+    c: &mut Contacts,
+    p: &mut Particles,
+    table: &PairTable,
+    walls: &[Wall],
+    frames: &[WallFrame],
     dt: f64,
     kick: Option<Kick>,
-    drift: Option<f64>,
-    /// The next owned particle to finish.
-    next: usize,
-    wall_contacts: u64,
-    /// The deepest wall overlap figure (the pair pass keeps its own).
-    deep: f64,
-    /// Blow-up check figures of the fused kick (four independent max lanes).
-    vmax: [f64; 4],
-    moved: [f64; 4],
-    bad: bool,
-    ke: f64,
-    mass: f64,
-}
-
-impl<'a> Finish<'a> {
-    fn new(
-        table: &'a PairTable,
-        walls: &'a [Wall],
-        frames: &'a [WallFrame],
-        dt: f64,
-        kick: Option<Kick>,
-    ) -> Self {
-        Finish {
-            table,
-            walls,
-            frames,
-            dt,
-            kick,
-            drift: kick.and_then(|k| k.drift),
-            next: 0,
-            wall_contacts: 0,
-            deep: f64::NEG_INFINITY,
-            vmax: [0.0; 4],
-            moved: [0.0; 4],
-            bad: false,
-            ke: 0.0,
-            mass: 0.0,
-        }
-    }
-
-    /// Finishes the owned particles, in index order, whose slots all come before slot
-    /// `done` (the pair pass has computed every slot below it).
-    #[inline(always)]
-    fn upto<R: Rolling, T: Tangential>(
-        &mut self,
-        c: &mut Contacts,
-        p: &mut Particles,
-        done: usize,
-    ) {
-        while self.next < p.n_owned && c.ready[self.next] as usize <= done {
-            self.one::<R, T>(c, p, self.next);
-            self.next += 1;
-        }
-    }
-
-    /// Particle `i`'s wall contacts added to its pair sum, and its kick (and drift).
-    #[inline(always)]
-    fn one<R: Rolling, T: Tangential>(&mut self, c: &mut Contacts, p: &mut Particles, i: usize) {
-        let (table, walls, frames, dt) = (self.table, self.walls, self.frames, self.dt);
+    mut stats: ForceStats,
+    mut deep: f64,
+) -> (ForceStats, Option<KickCheck>) {
+    let drift = kick.and_then(|k| k.drift);
+    // Blow-up check figures of the fused kick (four independent max lanes).
+    let mut vmax = [0.0f64; 4];
+    let mut moved = [0.0f64; 4];
+    let mut bad = false;
+    let (mut ke, mut mass) = (0.0f64, 0.0f64);
+    for i in 0..p.n_owned {
         // The pair pass's sum, in the partners' order.
         let mut f = p.force[i];
         let mut t = p.torque[i];
@@ -671,8 +643,8 @@ impl<'a> Finish<'a> {
                 c.set_wall_history(k, &History::default());
                 c.wall_active[k] = true;
             }
-            self.wall_contacts += 1;
-            self.deep = self.deep.max(wc.delta_n - ri);
+            stats.wall_contacts += 1;
+            deep = deep.max(wc.delta_n - ri);
             let wi = p.omega[i];
             let v_rot = (wi * ri).cross(&wc.n);
             let input = ContactInput {
@@ -703,28 +675,24 @@ impl<'a> Finish<'a> {
                 t += out.m_roll;
             }
         }
-        if let Some(k) = self.kick {
+        if let Some(k) = kick {
             let a = (f * p.inv_mass[i] + k.gravity) * k.half_dt;
             let b = t * (p.inv_inertia[i] * k.half_dt);
             let v = p.vel[i] + a;
             let w = p.omega[i] + b;
             let (v2, w2) = (v.norm_squared(), w.norm_squared() * ri * ri);
             let s2 = v2 + w2;
-            self.bad |= s2.is_nan();
+            bad |= s2.is_nan();
             let l = i & 3;
-            self.vmax[l] = if s2 > self.vmax[l] { s2 } else { self.vmax[l] };
-            self.ke += mi * (v2 + 0.4 * w2);
-            self.mass += mi;
-            if let Some(dt) = self.drift {
+            vmax[l] = if s2 > vmax[l] { s2 } else { vmax[l] };
+            ke += mi * (v2 + 0.4 * w2);
+            mass += mi;
+            if let Some(dt) = drift {
                 // The next step's opening kick with the same force (hence the same a and b,
                 // what `integrate::kick_drift` adds) and its drift; the sums left zero.
                 let d2 = integrate::drift(p, i, v + a, w + b, dt);
-                self.moved[l] = if d2 > self.moved[l] {
-                    d2
-                } else {
-                    self.moved[l]
-                };
-                return;
+                moved[l] = if d2 > moved[l] { d2 } else { moved[l] };
+                continue;
             }
             p.vel[i] = v;
             p.omega[i] = w;
@@ -732,24 +700,21 @@ impl<'a> Finish<'a> {
         p.force[i] = f;
         p.torque[i] = t;
     }
-
-    /// The blow-up check figures (with a kick), `deep` the pair pass's.
-    fn check(&self, deep: f64) -> Option<KickCheck> {
-        let (vmax, moved) = (self.vmax, self.moved);
-        self.kick.map(|_| KickCheck {
-            vmax2: if self.bad {
-                f64::NAN
-            } else {
-                vmax[0].max(vmax[1]).max(vmax[2].max(vmax[3]))
-            },
-            kinetic: 0.5 * self.ke,
-            mass: self.mass,
-            deep: deep.max(self.deep),
-            moved2: self
-                .drift
-                .map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
-        })
+    let check = kick.map(|_| KickCheck {
+        vmax2: if bad {
+            f64::NAN
+        } else {
+            vmax[0].max(vmax[1]).max(vmax[2].max(vmax[3]))
+        },
+        kinetic: 0.5 * ke,
+        mass,
+        deep,
+        moved2: drift.map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
+    });
+    if drift.is_some() {
+        p.sums_zero = true;
     }
+    (stats, check)
 }
 
 #[cfg(test)]
@@ -985,102 +950,6 @@ mod tests {
             assert_eq!(bits(&a[..n]), bits(&b[..n]));
         }
         assert!(p1.sums_zero && p2.sums_zero);
-    }
-
-    /// Finishing each particle (walls, kick, drift) inside the pair pass as soon as its slots
-    /// are computed gives the bits of finishing them all after it: with wall contacts, the
-    /// fused drift, and a memory order that is not the order of the sums (keys shuffled, as
-    /// between an insertion and the next sort), for every kernel.
-    #[test]
-    fn finishing_inside_the_pair_pass_gives_the_bits_of_a_pass_after_it() {
-        use crate::dem::walls::{box_planes, Motion};
-        let t = table([RollingLaw::Constant; 2]);
-        let (_, mut p0) = store(5, t.keeps_rolling_spring());
-        let side = 0.02;
-        let walls: Vec<Wall> = box_planes(V3::zeros(), V3::new(side, side, side))
-            .into_iter()
-            .map(|shape| Wall {
-                name: "box".into(),
-                shape,
-                material: 0,
-                motion: Motion::Fixed,
-                active: (0.0, f64::INFINITY),
-            })
-            .collect();
-        let frames: Vec<WallFrame> = walls.iter().map(|w| w.frame(0.0)).collect();
-        let mut rng = Rng::new(13);
-        // Keys that follow memory order only roughly: a particle's place may come after
-        // those of the next few in memory.
-        for k in 0..p0.n_owned {
-            p0.key[k] = (k as u64 + rng.next_u64() % 40) / 10;
-        }
-        let grid = CellGrid::new(V3::zeros(), V3::new(side, side, side), 2.5e-3);
-        let mut c0 = Contacts::default();
-        c0.spring = t.keeps_rolling_spring();
-        c0.build(
-            &p0,
-            &grid,
-            2e-4,
-            &walls,
-            &frames,
-            &HistoryRows::empty(p0.n_owned),
-            None,
-        );
-        let n = p0.n_owned;
-        // Spread over the pass, but later than in a sorted store: a particle waits for the
-        // ones before it in memory.
-        assert!(c0.ready[n / 2] > 0 && (c0.ready[n / 2] as usize) < c0.pairs.len());
-        assert!((1..n).any(|i| c0.ready[i] > c0.ready[i - 1]));
-        assert!(
-            (1..n).any(|i| p0.key[i] < p0.key[i - 1]),
-            "memory order is the order"
-        );
-        let kick = Some(Kick {
-            gravity: V3::new(0.0, 0.0, -9.81),
-            half_dt: 0.5e-6,
-            drift: Some(1e-6),
-        });
-        for kernel in PairKernel::ALL.into_iter().filter(|k| k.available()) {
-            let mut got = Vec::new();
-            for inside in [true, false] {
-                let (mut c, mut p) = (c0.clone(), p0.clone());
-                if !inside {
-                    c.ready.fill(u32::MAX);
-                }
-                let mut checks = Vec::new();
-                for _ in 0..2 {
-                    let (st, k) = compute_using::<ConstantRolling, HistoryTangential>(
-                        kernel, &mut c, &mut p, &t, &walls, &frames, 1e-6, kick,
-                    );
-                    let k = k.expect("kick");
-                    assert!(st.wall_contacts > 20, "{} wall contacts", st.wall_contacts);
-                    checks.push((
-                        st.contacts,
-                        st.wall_contacts,
-                        k.vmax2.to_bits(),
-                        k.kinetic.to_bits(),
-                        k.deep.to_bits(),
-                        k.moved2.map(f64::to_bits),
-                    ));
-                }
-                let hist: Vec<V3> = (0..c.pairs.len())
-                    .map(|s| c.history(s).tangential)
-                    .chain((0..c.wall.len()).map(|k| c.wall_history(k).tangential))
-                    .collect();
-                got.push((
-                    bits(&p.pos[..n]),
-                    bits(&p.vel[..n]),
-                    bits(&p.omega[..n]),
-                    bits(&hist),
-                    checks,
-                ));
-            }
-            assert!(
-                got[0] == got[1],
-                "kernel {}: finishing inside the pass changed the bits",
-                kernel.name()
-            );
-        }
     }
 
     #[test]

@@ -237,12 +237,6 @@ pub struct Contacts {
     /// The touching slots of the current force pass, in slot order (`forces`' first pass
     /// writes it, its kernel reads it); kept to avoid allocating at every step.
     pub touching: Vec<u32>,
-    /// Per owned slot i, how many slots come before owned particles 0..=i are all complete:
-    /// the slots at the turns of particles up to i's place in the order, the largest such
-    /// count over 0..=i. Once the pair pass has computed the slots before it, no later slot
-    /// reads or adds to particles 0..=i, so the force stage finishes them (walls, kick,
-    /// drift) while their data is still in cache (`forces`).
-    pub ready: Vec<u32>,
     /// Scratch for the build, kept to avoid allocating at every rebuild.
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
@@ -432,8 +426,6 @@ impl Contacts {
         self.pairs.clear();
         self.src.clear();
         self.src.resize(self.nbr.len(), u32::MAX);
-        self.ready.clear();
-        self.ready.resize(n_owned, 0);
         for &x in &at {
             let x = x as usize;
             let add = |src: &mut [u32], pairs: &mut Vec<(u32, u32)>, k: usize, i: usize| {
@@ -451,18 +443,12 @@ impl Contacts {
                         add(&mut self.src, &mut self.pairs, k, x);
                     }
                 }
-                // Every slot of x comes at its turn or an earlier partner's: all listed now.
-                self.ready[x] = self.pairs.len() as u32;
             } else {
                 let g = x - n_owned;
                 for &(k, i) in &ghost_items[ghost_start[g] as usize..ghost_start[g + 1] as usize] {
                     add(&mut self.src, &mut self.pairs, k as usize, i as usize);
                 }
             }
-        }
-        // In memory order: a particle is finished after every one before it.
-        for i in 1..n_owned {
-            self.ready[i] = self.ready[i].max(self.ready[i - 1]);
         }
         // The later side of an owned pair reads the earlier side's slot.
         for i in 0..n_owned {
@@ -610,7 +596,6 @@ impl Contacts {
         cut(&mut self.wall_active);
         // The force stage fills the touching list up to one entry per slot (plus one).
         cut_to(&mut self.touching, np + 1);
-        cut(&mut self.ready);
     }
 
     /// The active contacts of every owned particle, keyed by partner id / wall index.
@@ -665,7 +650,6 @@ impl Contacts {
             part("contacts.wall_rolling", &self.wall_rolling),
             part("contacts.wall_active", &self.wall_active),
             part("contacts.touching", &self.touching),
-            part("contacts.ready", &self.ready),
             part("contacts.cell_start", &self.cell_start),
             part("contacts.cell_items", &self.cell_items),
             part("contacts.row_scratch", &self.row_scratch),
