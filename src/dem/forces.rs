@@ -145,12 +145,11 @@ pub struct ForceStats {
 /// Computes forces and torques on every owned particle of `p`, with rolling law `R` and
 /// tangential law `T` (both compile-time: a law a scene does not use is not in the loop).
 ///
-/// With `kick` it also applies the step's closing half kick to each
-/// particle as soon as its force is summed, and returns the blow-up check figures: one pass
-/// over the particle arrays instead of two. The arithmetic is exactly that of
-/// a separate half kick followed by a check pass (same operations, same order), and it is
-/// safe to do in the loop: every pair slot was computed before, and a particle's wall
-/// contacts read only its own, not yet kicked, velocity.
+/// With `kick` it also applies the step's closing half kick to every particle once its force
+/// is summed (pairs, then walls), and returns the blow-up check figures: one pass over the
+/// particle arrays instead of two (the wall pass reads only the particles near a wall). The
+/// arithmetic is exactly that of a separate half kick followed by a check pass (same
+/// operations, same order).
 pub fn compute<R: Rolling, T: Tangential>(
     c: &mut Contacts,
     p: &mut Particles,
@@ -312,28 +311,64 @@ fn separation<const PERIODIC: bool>(c: &Contacts, p: &Particles, s: usize) -> (V
 /// forgets its history and gives its entry back, reading entry 0's zeros from then on; one
 /// that starts touching takes an entry and starts without history. The touching slots go to
 /// `c.touching`, written without a branch on the test (whether a slot touches is a coin flip
-/// the branch predictor cannot learn; a change of state is rare).
-#[inline(always)]
+/// the branch predictor cannot learn).
+///
+/// The slots go in blocks: a block's tests read only positions, radii and entries, through
+/// slices, and write the touching slots and the block's changes of state without a branch
+/// or a call, so nothing the loop reads can change under it and its counters and arrays
+/// stay in registers (inlined into the lane kernel, or with a call in the loop, they were
+/// spilled to the stack: a store and a load per slot on the loop's critical path). Then the
+/// block's few changes are applied, in slot order: the same starts and stops in the same
+/// order as when each was applied at its test, so the same entries.
+#[inline(never)]
 fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
+    const BLOCK: usize = 256;
     let n = c.pairs.len();
     let mut touching = std::mem::take(&mut c.touching);
     touching.clear();
     touching.resize(n + 1, 0);
     let mut count = 0;
-    for s in 0..n {
-        let (_, d2, rsum) = separation::<PERIODIC>(c, p, s);
-        // Negated so that a NaN distance counts as touching, as in `pairs_scalar`.
-        #[allow(clippy::neg_cmp_op_on_partial_ord)]
-        let touches = !(d2 >= rsum * rsum);
-        if touches != c.is_active(s) {
-            if touches {
-                c.start(s);
+    let mut changed = [0u32; BLOCK + 1];
+    for start in (0..n).step_by(BLOCK) {
+        let end = (start + BLOCK).min(n);
+        let mut nc = 0;
+        {
+            let (pairs, entry) = (&c.pairs[start..end], &c.entry[start..end]);
+            let shift = if PERIODIC {
+                &c.shift[start..end]
             } else {
-                c.stop(s);
+                &[][..]
+            };
+            let (pos, radius) = (&p.pos[..], &p.radius[..]);
+            let out = &mut touching[..n + 1];
+            for k in 0..end - start {
+                let (a, b) = pairs[k];
+                let (a, b) = (a as usize, b as usize);
+                // `separation`'s expressions, on the slices.
+                let d = if PERIODIC {
+                    (pos[b] + shift[k]) - pos[a]
+                } else {
+                    pos[b] - pos[a]
+                };
+                let rsum = radius[a] + radius[b];
+                // Negated so that a NaN distance counts as touching, as in `pairs_scalar`.
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                let touches = !(d.norm_squared() >= rsum * rsum);
+                let s = (start + k) as u32;
+                changed[nc] = s;
+                nc += usize::from(touches != (entry[k] != 0));
+                out[count] = s;
+                count += usize::from(touches);
             }
         }
-        touching[count] = s as u32;
-        count += usize::from(touches);
+        for &s in &changed[..nc] {
+            let s = s as usize;
+            if c.is_active(s) {
+                c.stop(s);
+            } else {
+                c.start(s);
+            }
+        }
     }
     touching.truncate(count);
     c.touching = touching;
@@ -603,6 +638,15 @@ fn add_pair(p: &mut Particles, a: usize, b: usize, f: &V3, t_lo: &V3, t_hi: &V3)
 }
 
 /// Every owned particle's wall contacts added to its pair sum, and the fused kick.
+///
+/// Two loops: the wall contacts of the particles that have wall candidates (a minority: the
+/// particles within a cutoff of a wall), added to their sums in candidate order; then the
+/// kick of every particle, over slices taken once and without a call, so its sums and
+/// arrays stay in registers (with the wall contacts in the same loop, a call to the wall
+/// geometry per candidate, the force, the kinetic energy and the mass sums went through the
+/// stack at every particle). A particle's force is its pair sum plus its wall forces in
+/// candidate order either way, and the kick reads only the particle's own state: the same
+/// operations in the same order, the same bits.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn walls_and_kick<R: Rolling, T: Tangential>(
@@ -616,18 +660,16 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
     mut stats: ForceStats,
     mut deep: f64,
 ) -> (ForceStats, Option<KickCheck>) {
-    let drift = kick.and_then(|k| k.drift);
-    // Blow-up check figures of the fused kick (four independent max lanes).
-    let mut vmax = [0.0f64; 4];
-    let mut moved = [0.0f64; 4];
-    let mut bad = false;
-    let (mut ke, mut mass) = (0.0f64, 0.0f64);
     for i in 0..p.n_owned {
+        let (k0, k1) = (c.wall_start[i] as usize, c.wall_start[i + 1] as usize);
+        if k0 == k1 {
+            continue;
+        }
         // The pair pass's sum, in the partners' order.
         let mut f = p.force[i];
         let mut t = p.torque[i];
         let (ri, mi) = (p.radius[i], p.mass[i]);
-        for k in c.wall_start[i] as usize..c.wall_start[i + 1] as usize {
+        for k in k0..k1 {
             let w = c.wall[k] as usize;
             let frame = &frames[w];
             let contact = if frame.active {
@@ -675,32 +717,57 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
                 t += out.m_roll;
             }
         }
-        if let Some(k) = kick {
-            let a = (f * p.inv_mass[i] + k.gravity) * k.half_dt;
-            let b = t * (p.inv_inertia[i] * k.half_dt);
-            let v = p.vel[i] + a;
-            let w = p.omega[i] + b;
-            let (v2, w2) = (v.norm_squared(), w.norm_squared() * ri * ri);
-            let s2 = v2 + w2;
-            bad |= s2.is_nan();
-            let l = i & 3;
-            vmax[l] = if s2 > vmax[l] { s2 } else { vmax[l] };
-            ke += mi * (v2 + 0.4 * w2);
-            mass += mi;
-            if let Some(dt) = drift {
-                // The next step's opening kick with the same force (hence the same a and b,
-                // what `integrate::kick_drift` adds) and its drift; the sums left zero.
-                let d2 = integrate::drift(p, i, v + a, w + b, dt);
-                moved[l] = if d2 > moved[l] { d2 } else { moved[l] };
-                continue;
-            }
-            p.vel[i] = v;
-            p.omega[i] = w;
-        }
         p.force[i] = f;
         p.torque[i] = t;
     }
-    let check = kick.map(|_| KickCheck {
+    let check = kick.map(|k| {
+        let mut check = kick_pass(p, k);
+        check.deep = deep;
+        check
+    });
+    if kick.is_some_and(|k| k.drift.is_some()) {
+        p.sums_zero = true;
+    }
+    (stats, check)
+}
+
+/// The closing half kick of every owned particle with its summed force (`deep` left to the
+/// caller), and with `k.drift` the next step's opening kick and drift too.
+#[inline(always)]
+fn kick_pass(p: &mut Particles, k: Kick) -> KickCheck {
+    let n = p.n_owned;
+    let (mut a, c) = integrate::split(p);
+    // Blow-up check figures (four independent max lanes).
+    let mut vmax = [0.0f64; 4];
+    let mut moved = [0.0f64; 4];
+    let mut bad = false;
+    let (mut ke, mut mass) = (0.0f64, 0.0f64);
+    for i in 0..n {
+        let (ri, mi) = (c.radius[i], c.mass[i]);
+        let f = a.force[i];
+        let t = a.torque[i];
+        let acc = (f * c.inv_mass[i] + k.gravity) * k.half_dt;
+        let b = t * (c.inv_inertia[i] * k.half_dt);
+        let v = a.vel[i] + acc;
+        let w = a.omega[i] + b;
+        let (v2, w2) = (v.norm_squared(), w.norm_squared() * ri * ri);
+        let s2 = v2 + w2;
+        bad |= s2.is_nan();
+        let l = i & 3;
+        vmax[l] = if s2 > vmax[l] { s2 } else { vmax[l] };
+        ke += mi * (v2 + 0.4 * w2);
+        mass += mi;
+        if let Some(dt) = k.drift {
+            // The next step's opening kick with the same force (hence the same acc and b,
+            // what `integrate::kick_drift` adds) and its drift; the sums left zero.
+            let d2 = a.drift(i, v + acc, w + b, dt);
+            moved[l] = if d2 > moved[l] { d2 } else { moved[l] };
+            continue;
+        }
+        a.vel[i] = v;
+        a.omega[i] = w;
+    }
+    KickCheck {
         vmax2: if bad {
             f64::NAN
         } else {
@@ -708,13 +775,11 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
         },
         kinetic: 0.5 * ke,
         mass,
-        deep,
-        moved2: drift.map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
-    });
-    if drift.is_some() {
-        p.sums_zero = true;
+        deep: f64::NEG_INFINITY,
+        moved2: k
+            .drift
+            .map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
     }
-    (stats, check)
 }
 
 #[cfg(test)]

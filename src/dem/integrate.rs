@@ -41,11 +41,12 @@ pub struct KickCheck {
 /// zero them.
 pub fn kick_drift(p: &mut Particles, gravity: V3, half_dt: f64, dt: f64) -> f64 {
     let n = p.n_owned;
+    let (mut a, c) = split(p);
     let mut m = [0.0f64; 4];
     for k in 0..n {
-        let v = p.vel[k] + (p.force[k] * p.inv_mass[k] + gravity) * half_dt;
-        let w = p.omega[k] + p.torque[k] * (p.inv_inertia[k] * half_dt);
-        let d2 = drift(p, k, v, w, dt);
+        let v = a.vel[k] + (a.force[k] * c.inv_mass[k] + gravity) * half_dt;
+        let w = a.omega[k] + a.torque[k] * (c.inv_inertia[k] * half_dt);
+        let d2 = a.drift(k, v, w, dt);
         let l = k & 3;
         m[l] = if d2 > m[l] { d2 } else { m[l] };
     }
@@ -53,18 +54,61 @@ pub fn kick_drift(p: &mut Particles, gravity: V3, half_dt: f64, dt: f64) -> f64 
     m[0].max(m[1]).max(m[2].max(m[3]))
 }
 
-/// Particle k after its opening half kick (`v`, `w`: its new velocity and spin): both stored,
-/// its force and torque zeroed (read for the last time), its drift; returns its squared
-/// displacement since the last build. The one body of the drift, for `kick_drift` and for
-/// the force pass that does the next step's opening kick itself (`forces::Kick::drift`), so
-/// the two give the same bits by construction.
-#[inline(always)]
-pub fn drift(p: &mut Particles, k: usize, v: V3, w: V3, dt: f64) -> f64 {
-    p.vel[k] = v;
-    p.omega[k] = w;
-    p.force[k] = V3::zeros();
-    p.torque[k] = V3::zeros();
-    let x = p.pos[k] + v * dt;
-    p.pos[k] = x;
-    (x - p.ref_pos[k]).norm_squared()
+/// The owned particles' arrays a kick and a drift write, borrowed once for a loop over
+/// them (`split`): inside it nothing else can change them, so the loop keeps them in
+/// registers instead of reloading each from the store per particle.
+pub struct KickArrays<'a> {
+    pub vel: &'a mut [V3],
+    pub omega: &'a mut [V3],
+    pub force: &'a mut [V3],
+    pub torque: &'a mut [V3],
+    pub pos: &'a mut [V3],
+    pub ref_pos: &'a [V3],
+}
+
+/// The owned particles' constants a kick reads.
+pub struct KickConstants<'a> {
+    pub radius: &'a [f64],
+    pub mass: &'a [f64],
+    pub inv_mass: &'a [f64],
+    pub inv_inertia: &'a [f64],
+}
+
+/// The owned particles' arrays of a kick and a drift, split from the store.
+pub fn split(p: &mut Particles) -> (KickArrays<'_>, KickConstants<'_>) {
+    let n = p.n_owned;
+    (
+        KickArrays {
+            vel: &mut p.vel[..n],
+            omega: &mut p.omega[..n],
+            force: &mut p.force[..n],
+            torque: &mut p.torque[..n],
+            pos: &mut p.pos[..n],
+            ref_pos: &p.ref_pos[..n],
+        },
+        KickConstants {
+            radius: &p.radius[..n],
+            mass: &p.mass[..n],
+            inv_mass: &p.inv_mass[..n],
+            inv_inertia: &p.inv_inertia[..n],
+        },
+    )
+}
+
+impl KickArrays<'_> {
+    /// Particle k after its opening half kick (`v`, `w`: its new velocity and spin): both
+    /// stored, its force and torque zeroed (read for the last time), its drift; returns its
+    /// squared displacement since the last build. The one body of the drift, for `kick_drift`
+    /// and for the force pass that does the next step's opening kick itself
+    /// (`forces::Kick::drift`), so the two give the same bits by construction.
+    #[inline(always)]
+    pub fn drift(&mut self, k: usize, v: V3, w: V3, dt: f64) -> f64 {
+        self.vel[k] = v;
+        self.omega[k] = w;
+        self.force[k] = V3::zeros();
+        self.torque[k] = V3::zeros();
+        let x = self.pos[k] + v * dt;
+        self.pos[k] = x;
+        (x - self.ref_pos[k]).norm_squared()
+    }
 }
