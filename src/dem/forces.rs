@@ -297,14 +297,29 @@ fn pairs_avx512<R: Rolling, T: Tangential, const PERIODIC: bool>(
 /// `dem::periodic`), its squared length and the sum of radii.
 #[inline(always)]
 fn separation<const PERIODIC: bool>(c: &Contacts, p: &Particles, s: usize) -> (V3, f64, f64) {
-    let (a, b) = c.pairs[s];
+    let shift = if PERIODIC { &c.shift[s] } else { &ZERO };
+    separation_of::<PERIODIC>(c.pairs[s], shift, &p.pos, &p.radius)
+}
+
+static ZERO: V3 = V3::new(0.0, 0.0, 0.0);
+
+/// `separation` of the pair `(a, b)` with its image shift (unused without `PERIODIC`), on
+/// the arrays themselves: the one body of the distance test, for the loops that take their
+/// slices once.
+#[inline(always)]
+fn separation_of<const PERIODIC: bool>(
+    (a, b): (u32, u32),
+    shift: &V3,
+    pos: &[V3],
+    radius: &[f64],
+) -> (V3, f64, f64) {
     let (a, b) = (a as usize, b as usize);
     let d = if PERIODIC {
-        (p.pos[b] + c.shift[s]) - p.pos[a]
+        (pos[b] + shift) - pos[a]
     } else {
-        p.pos[b] - p.pos[a]
+        pos[b] - pos[a]
     };
-    (d, d.norm_squared(), p.radius[a] + p.radius[b])
+    (d, d.norm_squared(), radius[a] + radius[b])
 }
 
 /// The first pass: every slot's distance test, in slot order. A slot that stops touching
@@ -342,18 +357,11 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
             let (pos, radius) = (&p.pos[..], &p.radius[..]);
             let out = &mut touching[..n + 1];
             for k in 0..end - start {
-                let (a, b) = pairs[k];
-                let (a, b) = (a as usize, b as usize);
-                // `separation`'s expressions, on the slices.
-                let d = if PERIODIC {
-                    (pos[b] + shift[k]) - pos[a]
-                } else {
-                    pos[b] - pos[a]
-                };
-                let rsum = radius[a] + radius[b];
+                let sh = if PERIODIC { &shift[k] } else { &ZERO };
+                let (_, d2, rsum) = separation_of::<PERIODIC>(pairs[k], sh, pos, radius);
                 // Negated so that a NaN distance counts as touching, as in `pairs_scalar`.
                 #[allow(clippy::neg_cmp_op_on_partial_ord)]
-                let touches = !(d.norm_squared() >= rsum * rsum);
+                let touches = !(d2 >= rsum * rsum);
                 let s = (start + k) as u32;
                 changed[nc] = s;
                 nc += usize::from(touches != (entry[k] != 0));
@@ -720,21 +728,14 @@ fn walls_and_kick<R: Rolling, T: Tangential>(
         p.force[i] = f;
         p.torque[i] = t;
     }
-    let check = kick.map(|k| {
-        let mut check = kick_pass(p, k);
-        check.deep = deep;
-        check
-    });
-    if kick.is_some_and(|k| k.drift.is_some()) {
-        p.sums_zero = true;
-    }
-    (stats, check)
+    (stats, kick.map(|k| kick_pass(p, k, deep)))
 }
 
-/// The closing half kick of every owned particle with its summed force (`deep` left to the
-/// caller), and with `k.drift` the next step's opening kick and drift too.
+/// The closing half kick of every owned particle with its summed force, and with `k.drift`
+/// the next step's opening kick and drift too (which leaves the sums zero); `deep` is the
+/// force pass's deepest overlap, passed through to the check.
 #[inline(always)]
-fn kick_pass(p: &mut Particles, k: Kick) -> KickCheck {
+fn kick_pass(p: &mut Particles, k: Kick, deep: f64) -> KickCheck {
     let n = p.n_owned;
     let (mut a, c) = integrate::split(p);
     // Blow-up check figures (four independent max lanes).
@@ -767,6 +768,9 @@ fn kick_pass(p: &mut Particles, k: Kick) -> KickCheck {
         a.vel[i] = v;
         a.omega[i] = w;
     }
+    if k.drift.is_some() {
+        p.sums_zero = true;
+    }
     KickCheck {
         vmax2: if bad {
             f64::NAN
@@ -775,7 +779,7 @@ fn kick_pass(p: &mut Particles, k: Kick) -> KickCheck {
         },
         kinetic: 0.5 * ke,
         mass,
-        deep: f64::NEG_INFINITY,
+        deep,
         moved2: k
             .drift
             .map(|_| moved[0].max(moved[1]).max(moved[2].max(moved[3]))),
