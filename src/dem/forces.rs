@@ -10,6 +10,12 @@
 //! give the same bits per contact, so which contacts share a pass changes nothing.
 //! `PairKernel` is the choice of N and instruction set, made once per process from what the
 //! CPU offers (`DEMBAL_PAIR_KERNEL` overrides it, for measuring).
+//!
+//! On a store larger than the caches (`neighbour::FETCH_FROM` particles) both loops ask for
+//! lines ahead of use: the distance tests for the far particles a block ahead
+//! (`Contacts::far`), the lane kernel for its contacts' higher-id ends a few chunks ahead.
+//! Their lower ends come in the arrays' order, which the hardware fetches ahead itself; the
+//! others are where the order of the sums puts them, often beyond the caches.
 
 use std::ops::{Add, Div, Mul};
 use std::sync::OnceLock;
@@ -21,7 +27,7 @@ use super::contact::{
 use super::integrate::{self, KickCheck};
 use super::lanes::{Lanes, V3L};
 use super::material::PairTable;
-use super::neighbour::Contacts;
+use super::neighbour::{Contacts, FETCH_FROM};
 use super::particles::{Particles, V3};
 use super::walls::{Wall, WallFrame};
 
@@ -322,6 +328,9 @@ fn separation_of<const PERIODIC: bool>(
     (d, d.norm_squared(), radius[a] + radius[b])
 }
 
+/// Slots per block of the distance tests.
+const BLOCK: usize = 256;
+
 /// The first pass: every slot's distance test, in slot order. A slot that stops touching
 /// forgets its history and gives its entry back, reading entry 0's zeros from then on; one
 /// that starts touching takes an entry and starts without history. The touching slots go to
@@ -337,15 +346,25 @@ fn separation_of<const PERIODIC: bool>(
 /// order as when each was applied at its test, so the same entries.
 #[inline(never)]
 fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
-    const BLOCK: usize = 256;
     let n = c.pairs.len();
     let mut touching = std::mem::take(&mut c.touching);
     touching.clear();
     touching.resize(n + 1, 0);
     let mut count = 0;
     let mut changed = [0u32; BLOCK + 1];
+    // The next far particle to fetch (`Contacts::far`).
+    let mut fetch = 0;
     for start in (0..n).step_by(BLOCK) {
         let end = (start + BLOCK).min(n);
+        // Fetched a block ahead: the next block's far particles arrive while this one runs.
+        while let Some(&(s, j)) = c.far.get(fetch) {
+            if s as usize >= end + BLOCK {
+                break;
+            }
+            prefetch(&p.pos, j as usize);
+            prefetch(&p.radius, j as usize);
+            fetch += 1;
+        }
         let mut nc = 0;
         {
             let (pairs, entry) = (&c.pairs[start..end], &c.entry[start..end]);
@@ -380,6 +399,35 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
     }
     touching.truncate(count);
     c.touching = touching;
+}
+
+/// How many chunks ahead the lane pass fetches its contacts' later ends.
+const LEAD: usize = 8;
+
+/// Asks the cache for what the pair pass reads and writes of particle `j` (a hint: no
+/// effect on any result).
+#[inline(always)]
+fn prefetch_particle(p: &Particles, j: usize) {
+    prefetch(&p.pos, j);
+    prefetch(&p.radius, j);
+    prefetch(&p.vel, j);
+    prefetch(&p.omega, j);
+    prefetch(&p.force, j);
+    prefetch(&p.torque, j);
+    prefetch(&p.mass, j);
+    prefetch(&p.material, j);
+}
+
+#[inline(always)]
+fn prefetch<X>(v: &[X], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(x) = v.get(i) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: a prefetch reads nothing and cannot fault; SSE is in every x86-64 CPU.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((x as *const X).cast::<i8>()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (v, i);
 }
 
 /// Every slot one at a time (the reference: the force loop as it was before lanes).
@@ -422,8 +470,19 @@ fn pairs_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     let mut deep = f64::NEG_INFINITY;
     let mut deep_l = Lanes::<N>::splat(f64::NEG_INFINITY);
     let mut chunks = touching.chunks_exact(N);
-    for chunk in &mut chunks {
+    let fetch = p.len() >= FETCH_FROM;
+    for (k, chunk) in (&mut chunks).enumerate() {
         let slots: [usize; N] = std::array::from_fn(|l| chunk[l] as usize);
+        // On a store larger than the caches, the higher-id ends of the contacts a few chunks
+        // ahead fetched now: the pass streams through the lower ends' arrays (the hardware
+        // fetches those ahead itself), while the other ends are anywhere.
+        if fetch {
+            if let Some(ahead) = touching.get((k + LEAD) * N..(k + LEAD + 1) * N) {
+                for &s in ahead {
+                    prefetch_particle(p, c.pairs[s as usize].1 as usize);
+                }
+            }
+        }
         let x = pair_lanes::<R, T, PERIODIC, N>(c, p, table, &slots, dt);
         deep_l = Lanes::select(x.gt(deep_l), x, deep_l);
     }
@@ -849,6 +908,21 @@ mod tests {
             &HistoryRows::empty(p.n_owned),
             None,
         );
+        // A store this small fetches nothing ahead. Its far particles, were it larger
+        // (`Contacts::far`): each listed once, in slot order, at the first slot that holds it.
+        assert!(c.far.is_empty());
+        let place = crate::dem::order::places(&p, None);
+        let far = crate::dem::neighbour::far_particles(&c.pairs, &place, p.n_owned);
+        let mut first = vec![usize::MAX; p.len()];
+        for (s, &(a, b)) in c.pairs.iter().enumerate().rev() {
+            first[a as usize] = s;
+            first[b as usize] = s;
+        }
+        assert!(far.len() > 100, "only {} far particles", far.len());
+        assert!(far.windows(2).all(|w| w[0].0 <= w[1].0 && w[0] != w[1]));
+        for &(s, j) in &far {
+            assert_eq!(first[j as usize], s as usize, "particle {j}");
+        }
         // Some slots carry history (a long spring slides), some start new.
         for s in 0..c.pairs.len() {
             if rng.next_f64() < 0.6 {

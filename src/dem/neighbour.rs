@@ -234,6 +234,13 @@ pub struct Contacts {
     pub wall_tangential: Vec<V3>,
     pub wall_rolling: Vec<V3>,
     pub wall_active: Vec<bool>,
+    /// The particles the force pass first meets far from where it is in memory, with the
+    /// slot where it does: (slot, particle), in slot order; empty on a store of fewer than
+    /// `FETCH_FROM` particles. The distance tests fetch their positions and radii into the
+    /// cache a block of slots ahead (`forces`): the hardware's own prefetch follows only the
+    /// arrays' streams, and on a store larger than the caches each of these is a wait for
+    /// memory otherwise.
+    pub far: Vec<(u32, u32)>,
     /// The touching slots of the current force pass, in slot order (`forces`' first pass
     /// writes it, its kernel reads it); kept to avoid allocating at every step.
     pub touching: Vec<u32>,
@@ -242,6 +249,19 @@ pub struct Contacts {
     cell_items: Vec<u32>,
     row_scratch: Vec<(u32, u32)>,
 }
+
+/// Stores of at least this many particles (owned and ghost) fetch ahead what the pair pass
+/// will read (`Contacts::far`, `forces`); smaller ones do not. The fetches pay once the
+/// arrays (about 330 bytes a particle) outgrow the last-level cache: measured on the
+/// scaling bed (README, Benchmarks), the force stage 9 % faster at 1e6 particles and 8 % at
+/// 3e5, but 2 % slower at 1e5 and 1-8 % at 1e4 (the settled bed's 8 %), where every line
+/// is in cache already and a fetch is only an instruction more.
+pub const FETCH_FROM: usize = 200_000;
+
+/// How far (in particles) from the particle whose turn it is the pass may first meet
+/// another before it counts as far (`Contacts::far`): closer ones are in lines the arrays'
+/// streams have just brought in.
+const NEAR: usize = 32;
 
 /// Counters of one build, for the work accounting.
 #[derive(Clone, Copy, Debug, Default)]
@@ -465,6 +485,11 @@ impl Contacts {
             }
         }
 
+        self.far.clear();
+        if n >= FETCH_FROM {
+            self.far = far_particles(&self.pairs, &place, n_owned);
+        }
+
         self.shift.clear();
         if let Some((per, codes)) = images {
             // Slot (a, b), a the lower id: b's image relative to a's. One of them is owned
@@ -594,6 +619,7 @@ impl Contacts {
         cut(&mut self.wall_tangential);
         cut(&mut self.wall_rolling);
         cut(&mut self.wall_active);
+        cut(&mut self.far);
         // The force stage fills the touching list up to one entry per slot (plus one).
         cut_to(&mut self.touching, np + 1);
     }
@@ -649,6 +675,7 @@ impl Contacts {
             part("contacts.wall_tangential", &self.wall_tangential),
             part("contacts.wall_rolling", &self.wall_rolling),
             part("contacts.wall_active", &self.wall_active),
+            part("contacts.far", &self.far),
             part("contacts.touching", &self.touching),
             part("contacts.cell_start", &self.cell_start),
             part("contacts.cell_items", &self.cell_items),
@@ -751,6 +778,36 @@ impl Contacts {
             h,
         );
     }
+}
+
+/// Where the force pass meets a particle far from the particles it is streaming through
+/// (`Contacts::far`): the first slot that holds it, when the owned particle whose turn it is
+/// (the slot's earlier end in the order of the sums, `place`, or the last owned one's turn
+/// before a ghost's) lies more than `NEAR` particles away in memory.
+pub(crate) fn far_particles(
+    pairs: &[(u32, u32)],
+    place: &[u32],
+    n_owned: usize,
+) -> Vec<(u32, u32)> {
+    let mut far = Vec::new();
+    let mut seen = vec![false; place.len()];
+    let mut turn = 0usize;
+    for (s, &(a, b)) in pairs.iter().enumerate() {
+        let (a, b) = (a as usize, b as usize);
+        let earlier = if place[a] < place[b] { a } else { b };
+        if earlier < n_owned {
+            turn = earlier;
+        }
+        for x in [a, b] {
+            if !seen[x] {
+                seen[x] = true;
+                if x.abs_diff(turn) > NEAR {
+                    far.push((s as u32, x as u32));
+                }
+            }
+        }
+    }
+    far
 }
 
 /// The history at `i` of a pair of spring arrays (tangential, and rolling only with `spring`).
