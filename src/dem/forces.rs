@@ -27,7 +27,7 @@ use super::contact::{
 use super::integrate::{self, KickCheck};
 use super::lanes::{Lanes, V3L};
 use super::material::PairTable;
-use super::neighbour::{Contacts, FETCH_FROM};
+use super::neighbour::Contacts;
 use super::particles::{Particles, V3};
 use super::walls::{Wall, WallFrame};
 
@@ -401,7 +401,7 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
     c.touching = touching;
 }
 
-/// How many chunks ahead the lane pass fetches its contacts' later ends.
+/// How many chunks ahead the lane pass fetches its contacts' higher-id ends.
 const LEAD: usize = 8;
 
 /// Asks the cache for what the pair pass reads and writes of particle `j` (a hint: no
@@ -470,7 +470,8 @@ fn pairs_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     let mut deep = f64::NEG_INFINITY;
     let mut deep_l = Lanes::<N>::splat(f64::NEG_INFINITY);
     let mut chunks = touching.chunks_exact(N);
-    let fetch = p.len() >= FETCH_FROM;
+    // The build lists far particles only on a store large enough to fetch ahead.
+    let fetch = !c.far.is_empty();
     for (k, chunk) in (&mut chunks).enumerate() {
         let slots: [usize; N] = std::array::from_fn(|l| chunk[l] as usize);
         // On a store larger than the caches, the higher-id ends of the contacts a few chunks

@@ -236,10 +236,11 @@ pub struct Contacts {
     pub wall_active: Vec<bool>,
     /// The particles the force pass first meets far from where it is in memory, with the
     /// slot where it does: (slot, particle), in slot order; empty on a store of fewer than
-    /// `FETCH_FROM` particles. The distance tests fetch their positions and radii into the
-    /// cache a block of slots ahead (`forces`): the hardware's own prefetch follows only the
-    /// arrays' streams, and on a store larger than the caches each of these is a wait for
-    /// memory otherwise.
+    /// `FETCH_FROM` particles, and the force pass fetches ahead exactly when it is not (the
+    /// one place the size is decided). The distance tests fetch these particles' positions
+    /// and radii into the cache a block of slots ahead (`forces`): the hardware's own
+    /// prefetch follows only the arrays' streams, and on a store larger than the caches each
+    /// of these is a wait for memory otherwise.
     pub far: Vec<(u32, u32)>,
     /// The touching slots of the current force pass, in slot order (`forces`' first pass
     /// writes it, its kernel reads it); kept to avoid allocating at every step.
