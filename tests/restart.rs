@@ -3,7 +3,8 @@
 //! same balancing events, rebuilds and counted time too. A packing restarted at three
 //! moments with insertion batches still to come, the drum while its mantle turns, the silo
 //! after its stopper went, frequent, dynamic and cost-weighted balancing, restarts on
-//! another rank count, the checkpoints a restart refuses, the driver's cadence and series,
+//! another rank count, the checkpoints a restart refuses, the driver's cadence and series, a
+//! periodic bed tiled into a wider scene (`sim::tile`) moving as copies of itself,
 //! and through the binary: `dembal run` killed with SIGKILL or stopped by SIGUSR1 resumes
 //! from the checkpoint in its part folder, and `dembal sim` stopped by SIGUSR1 exits 75 with
 //! one.
@@ -645,4 +646,90 @@ fn sigusr1_makes_dembal_sim_checkpoint_and_exit_75_and_the_restart_ends_the_same
     let plain = bin().args(&args).arg("-q").output().unwrap();
     assert!(plain.status.success());
     assert_eq!(digest(&restarted), digest(&plain));
+}
+
+/// The dense-bed bench's scene (experiments/scenes/bench-dense.toml) on a floor of `k` times
+/// 8 x 8 lattice sites (k x k copies of a 20 mm square, periodic along x and y) with 6
+/// layers: 384 beads a copy.
+fn dense_bed(k: u64, end_time: f64) -> Scene {
+    let (side, region) = (k as f64 * 0.02, k as f64 * 0.02 - 0.0005);
+    let s = vec![
+        format!("domain.max=[{side}, {side}, 0.03]"),
+        format!("insertion.0.region.max=[{region}, {region}, 0.0145]"),
+        format!("insertion.0.count={}", k * k * 384),
+        format!("end_time={end_time}"),
+    ];
+    load_scene(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("experiments/scenes/bench-dense.toml"),
+        &s,
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `sim::tile` (what benches/dense_scaling.sh times): a periodic bed, its beads fallen into
+/// contact, copied 2 x 2 into the wider scene, moves on as four copies of itself. After 1 000
+/// more steps every copy's bead is where the source's is, shifted by the copy's offset
+/// (modulo the source's period), within 1e-9 m: a contact the copies lost or a spring of the
+/// wrong sign (the contacts through the source's faces join two copies, some with their
+/// pair's ends swapped) moves a bead by about 1e-6 m in that time (a tenth of its weight over
+/// 1 ms). The sums run in another order in the wider box, so the bits may differ.
+#[test]
+fn a_tiled_periodic_bed_moves_as_copies_of_itself() {
+    let (settle, more) = (60_000u64, 1_000u64);
+    let src_scene = dense_bed(1, (settle + more) as f64 * 1e-6);
+    let mut sim = Simulation::with_threads(&src_scene, 1).expect("simulation");
+    for _ in 0..settle {
+        sim.step().unwrap();
+    }
+    let source = sim.checkpoint(&[], None);
+    let n = source.body.domain.particles.len() as u64;
+    let across = source
+        .body
+        .domain
+        .particles
+        .iter()
+        .flat_map(|p| p.contacts.iter().map(move |c| (p, c.0)))
+        .filter(|(p, b)| {
+            let q = &source.body.domain.particles[*b as usize];
+            (p.pos[0] - q.pos[0]).abs() > 0.01 || (p.pos[1] - q.pos[1]).abs() > 0.01
+        })
+        .count();
+    assert!(
+        across > 10,
+        "the bed should touch through its periodic faces: {across} contacts"
+    );
+    let wide = dense_bed(2, (1 + more) as f64 * 1e-6);
+    let mut t = Simulation::with_threads(&wide, 1).expect("wide simulation");
+    t.step().unwrap();
+    let template = t.checkpoint(&[], None);
+    let tiled = sim::tile::tile(&source, template, 2).unwrap_or_else(|e| panic!("{e}"));
+    for _ in 0..more {
+        sim.step().unwrap();
+    }
+    let want = sim.dom.all_states();
+    let mut t = Simulation::from_checkpoint(&wide, InProcess::new(1), 1, &tiled)
+        .expect("restart of the tiled bed");
+    for _ in 0..more {
+        t.step().unwrap();
+    }
+    let got = t.dom.all_states();
+    assert_eq!(got.len() as u64, 4 * n);
+    let mut worst: f64 = 0.0;
+    for g in &got {
+        let (c, i) = (g.id / n, (g.id % n) as usize);
+        let s = &want[i];
+        assert_eq!(s.id, i as u64);
+        let shift = [(c / 2) as f64 * 0.02, (c % 2) as f64 * 0.02, 0.0];
+        for (a, off) in shift.iter().enumerate() {
+            let mut d = g.pos[a] - s.pos[a] - off;
+            if a < 2 {
+                d -= 0.02 * (d / 0.02).round();
+            }
+            worst = worst.max(d.abs());
+        }
+    }
+    assert!(
+        worst < 1e-9,
+        "a copy's bead is {worst:e} m from the source's"
+    );
 }

@@ -122,6 +122,27 @@ impl Particles {
         self.omega[i] = omega;
     }
 
+    /// Room for `n` more particles in every array, exactly: the domain calls it before it
+    /// appends a rebuild's ghosts, so that the arrays, left at the owned count by the sort
+    /// (`permute_owned`), grow once to their new length instead of doubling (which held a
+    /// store with ghosts, every rank of a decomposition and every periodic one, at up to
+    /// twice the particle arrays' bytes).
+    pub fn reserve_exact(&mut self, n: usize) {
+        self.id.reserve_exact(n);
+        self.key.reserve_exact(n);
+        self.pos.reserve_exact(n);
+        self.vel.reserve_exact(n);
+        self.omega.reserve_exact(n);
+        self.force.reserve_exact(n);
+        self.torque.reserve_exact(n);
+        self.radius.reserve_exact(n);
+        self.mass.reserve_exact(n);
+        self.material.reserve_exact(n);
+        self.ref_pos.reserve_exact(n);
+        self.inv_mass.reserve_exact(n);
+        self.inv_inertia.reserve_exact(n);
+    }
+
     pub fn truncate_ghosts(&mut self) {
         let n = self.n_owned;
         self.id.truncate(n);

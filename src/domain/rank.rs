@@ -367,6 +367,17 @@ impl Rank {
     /// axes each with its image code, then this rank's own images).
     pub(super) fn unpack_ghosts(&mut self, periodic: bool) {
         self.ghost_recv.clear();
+        // Every message starts with its ghost count.
+        let incoming = self
+            .inbox
+            .iter()
+            .map(|env| Reader::new(&env.bytes).u32() as usize)
+            .sum::<usize>()
+            + if periodic { self.self_images.len() } else { 0 };
+        self.store.p.reserve_exact(incoming);
+        if periodic {
+            self.store.images.reserve_exact(incoming);
+        }
         for env in std::mem::take(&mut self.inbox) {
             let mut r = Reader::new(&env.bytes);
             let n = r.u32() as usize;

@@ -14,7 +14,8 @@
 //! - `driver`: `run` and `run_with`, the loop to the end time with sampling, output,
 //!   progress, checkpoints (`[output] checkpoint_every`, and one on SIGUSR1) and restarts;
 //! - `checkpoint`: the checkpoint file (layout, header checks: same scene, same code
-//!   version unless forced);
+//!   version unless forced); `tile`: a settled periodic bed's checkpoint copied k x k times
+//!   into a wider scene's (the dense-bed scaling bench);
 //! - `error`: `SimError`.
 //!
 //! The same driver runs one rank per process under MPI (`run_with` and an `MpiTransport`):
@@ -32,6 +33,7 @@ mod insertion;
 mod ledger;
 mod records;
 mod simulation;
+pub mod tile;
 
 pub use crate::balance::LbEvent;
 pub use checkpoint::Checkpoint;

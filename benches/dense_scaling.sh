@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+# Cost per particle-step on a settled bed at 1e4, 1e5 and 1e6 particles (issue 18: flat cost
+# on the dense bed). benches/scaling.sh's bed collapses from a lattice 1.01 d apart into
+# columns (coordination about 1.5 after its 1e4 steps); this one is settled: bench-dense
+# (experiments/scenes/bench-dense.toml: packing-10k's materials and contact law, dt = 1e-6 s,
+# 22 x 22 x 22 beads of 2 mm poured from a jittered lattice 1.25 d apart onto a floor,
+# periodic along x and y) settled for SETTLE steps (default 2e5, 0.2 s), once, cached; then
+# tiled K x K side by side (examples/tile_bed.rs: the same bed, its contacts and their springs
+# in every copy, the copies joined through the periodic faces, so every particle starts in
+# the forces it had; K = 1, 3, 10 give 1.06e4, 9.6e4, 1.06e6 particles) and STEPS steps of
+# each timed from its checkpoint on one core (the restart sorts the tiled store into the
+# Morton order of the wide box, as any run's is). Printed per size: particles, the step
+# loop's ns per particle-step (`measured_wall_s`: the steps and the packing case's output
+# samples, whose solid-fraction estimate costs more per particle on the wider beds), the
+# stages' thread CPU per particle-step, summed and each (forces, integration, neighbour build,
+# exchange: the step itself, the figure to compare across sizes), the coordination number and
+# kinetic energy at the end (the kinetic energy per particle the same at every size when the
+# tiling is seamless; the coordination number of the untiled bed leaves out its contacts
+# through the periodic faces, about 3 %), bytes per particle and the contact count.
+#
+#   REPEATS=1 STEPS=2000 benches/dense_scaling.sh [K...]     (default K: 1 3 10)
+#
+# Environment: REPEATS (1: the sizes in turn, each repeat a sweep), STEPS (2000), SETTLE
+# (200000), BENCH_CPU (0), DENSE_SCALING_CACHE (/var/tmp/dembal-dense-scaling: the settled bed,
+# the templates and the tiled checkpoints; delete it after a change to the scene), DEMBAL_BIN
+# (the release build), TILE_BIN (the tile_bed example's build). The 1e6 bed takes about 1 GB
+# of memory, its tiled checkpoint about 0.5 GB of disk.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repeats=${REPEATS:-1}
+steps=${STEPS:-2000}
+settle=${SETTLE:-200000}
+cpu=${BENCH_CPU:-0}
+cache=${DENSE_SCALING_CACHE:-/var/tmp/dembal-dense-scaling}
+target=${CARGO_TARGET_DIR:-target}
+bin=${DEMBAL_BIN:-$target/release/dembal}
+tile=${TILE_BIN:-$target/release/examples/tile_bed}
+[ -x "$bin" ] || cargo build --release
+[ -x "$tile" ] || cargo build --release --example tile_bed
+ks=("$@")
+[ ${#ks[@]} -gt 0 ] || ks=(1 3 10)
+scene=experiments/scenes/bench-dense.toml
+t() { python3 -c "print(repr($1 * 1e-6))"; }
+# The scene of K x K copies (into the array S): a box K times as wide (55 mm, 22 lattice
+# spacings of 2.5 mm, per copy) whose insertion lattice holds the copies' count (its beads
+# are replaced by the copies).
+sets() {
+  read -r side region count < <(python3 -c "print($1 * 0.055, $1 * 0.055 - 0.0005, $1 * $1 * 10648)")
+  S=(--set "domain.max=[$side, $side, 0.0763]"
+    --set "insertion.0.region.max=[$region, $region, 0.0545]" --set "insertion.0.count=$count")
+}
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+mkdir -p "$cache"
+
+# --- the settled bed, once ------------------------------------------------------------------
+src="$cache/settled/bench-dense_step$(printf %010d "$settle").ckpt"
+if [ ! -f "$src" ]; then
+  echo "settling the bed ($settle steps) into $cache/settled ..." >&2
+  sets 1
+  nice -n 10 "$bin" sim "$scene" -q --json --threads 1 "${S[@]}" \
+    --set end_time="$(t $((settle + 1)))" --set output.checkpoint_every="$(t "$settle")" \
+    --set output.dir="\"$cache/settled\"" > "$cache/settle.json"
+  [ -f "$src" ] || { echo "no checkpoint $src after settling"; exit 1; }
+fi
+
+# --- each size's checkpoint: the template (the wide box after its insertion) with the copies --
+for k in "${ks[@]}"; do
+  ck="$cache/k$k.ckpt"
+  [ -f "$ck" ] && continue
+  if [ "$k" = 1 ]; then
+    ln -s "$src" "$ck"
+    continue
+  fi
+  echo "tiling $k x $k copies into $ck ..." >&2
+  sets "$k"
+  "$bin" sim "$scene" -q --json --threads 1 "${S[@]}" --set end_time="$(t 2)" \
+    --set output.checkpoint_every="$(t 1)" --set output.dir="\"$cache/template-k$k\"" > /dev/null
+  "$tile" "$src" "$cache/template-k$k/bench-dense_step0000000001.ckpt" "$k" "$ck"
+  rm -rf "$cache/template-k$k"
+done
+
+printf "%10s %8s %10s %10s %26s %8s %12s %10s %10s\n" particles steps loop_ns stages_ns "each (f/i/n/x)" coord "KE (J)" bytes/p contacts
+echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+for r in $(seq "$repeats"); do
+  for k in "${ks[@]}"; do
+    ck="$cache/k$k.ckpt"
+    start=$([ "$k" = 1 ] && echo "$settle" || echo 1)
+    sets "$k"
+    "$bin" sim "$scene" -q --json --threads 1 "${S[@]}" --set end_time="$(t "$start")" \
+      --restart "$ck" > "$work/base$k.json"
+    taskset -c "$cpu" "$bin" sim "$scene" -q --json --threads 1 "${S[@]}" \
+      --set end_time="$(t $((start + steps)))" --restart "$ck" > "$work/d$k.json"
+    python3 - "$work/base$k.json" "$work/d$k.json" "$steps" <<'PY'
+import json, sys
+b, d = (json.load(open(f)) for f in sys.argv[1:3])
+steps = int(sys.argv[3])
+ps = d["particles"] * steps
+ns = [1e9 * (d[f"stage_{s}_s"] - b[f"stage_{s}_s"]) / ps
+      for s in ("forces", "integrate", "neighbour", "exchange")]
+st = "/".join(f"{x:.1f}" for x in ns)
+m = d["metrics"]
+print(f"{d['particles']:>10} {steps:>8} {1e9 * d['measured_wall_s'] / ps:>10.1f} {sum(ns):>10.1f} {st:>26} "
+      f"{m['coordination_number']:>8.2f} {m['kinetic_energy_j']:>12.3e} "
+      f"{d['bytes_per_particle']:>10.0f} {m['contacts']:>10.0f}")
+PY
+  done
+done
+echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
