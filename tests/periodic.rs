@@ -735,3 +735,41 @@ fn any_decomposition_of_a_thin_periodic_bed_gives_the_one_rank_states() {
     }
     assert_eq!(n, 10);
 }
+
+/// The final metrics of a periodic bed count its contacts through the periodic faces (once
+/// each): the contact count is the number of touching pairs at their nearest image, counted
+/// over every pair of the dense-bed bench's small bed fallen into contact. (They were found
+/// only within the box before: the metrics' store held no images, and this bed's count was
+/// short by the pairs through its faces.)
+#[test]
+fn the_final_metrics_count_the_contacts_through_the_periodic_faces() {
+    let sc = crate::restart::dense_bed(1, 0.06);
+    let mut sim = dembal::sim::Simulation::with_threads(&sc, 1).expect("simulation");
+    for _ in 0..60_000 {
+        sim.step().unwrap();
+    }
+    let metrics = sim.metrics();
+    let st = sim.dom.all_states();
+    let period = 0.02;
+    let (mut touching, mut across) = (0usize, 0usize);
+    for i in 0..st.len() {
+        for j in i + 1..st.len() {
+            let mut d = st[j].pos - st[i].pos;
+            let mut wrapped = false;
+            for a in 0..2 {
+                let w = period * (d[a] / period).round();
+                wrapped |= w != 0.0;
+                d[a] -= w;
+            }
+            if d.norm() < st[i].radius + st[j].radius {
+                touching += 1;
+                across += usize::from(wrapped);
+            }
+        }
+    }
+    assert!(across > 10, "contacts through the faces: {across}");
+    assert_eq!(
+        metrics["contacts"], touching as f64,
+        "{across} of the {touching} contacts run through a periodic face"
+    );
+}

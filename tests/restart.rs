@@ -651,7 +651,7 @@ fn sigusr1_makes_dembal_sim_checkpoint_and_exit_75_and_the_restart_ends_the_same
 /// The dense-bed bench's scene (experiments/scenes/bench-dense.toml) on a floor of `k` times
 /// 8 x 8 lattice sites (k x k copies of a 20 mm square, periodic along x and y) with 6
 /// layers: 384 beads a copy.
-fn dense_bed(k: u64, end_time: f64) -> Scene {
+pub(crate) fn dense_bed(k: u64, end_time: f64) -> Scene {
     let (side, region) = (k as f64 * 0.02, k as f64 * 0.02 - 0.0005);
     let s = vec![
         format!("domain.max=[{side}, {side}, 0.03]"),

@@ -44,7 +44,12 @@ pub fn contact_metrics(
     let mut max: f64 = 0.0;
     let mut n = 0usize;
     let mut pp = 0usize;
-    for (_, _, r) in store.pair_overlaps().filter(|o| o.2 > 0.0) {
+    // Each contact once: at its lower-id end (a pair through a periodic face is listed at
+    // both ends, one of them a ghost image).
+    for (_, _, r) in store
+        .pair_overlaps()
+        .filter(|o| o.0 < p.n_owned && o.2 > 0.0)
+    {
         sum += r;
         max = max.max(r);
         n += 1;

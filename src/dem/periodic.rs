@@ -104,6 +104,15 @@ impl Periodic {
     /// The images of `x` within `m` of the box across its periodic faces (up to 7 near a
     /// corner): what a placement must keep clear of besides `x` itself.
     pub fn images_near(&self, x: &V3, m: f64) -> Vec<V3> {
+        self.codes_near(x, m)
+            .into_iter()
+            .map(|c| x + self.offset(c))
+            .collect()
+    }
+
+    /// The image codes of `images_near`: a ghost of `x` with code `c` is seen at
+    /// `x + offset(c)`.
+    pub fn codes_near(&self, x: &V3, m: f64) -> Vec<u8> {
         let mut choices = [[0i32; 2]; 3];
         let mut counts = [1usize; 3];
         for k in 0..3 {
@@ -125,7 +134,7 @@ impl Periodic {
                 for c in 0..counts[2] {
                     let s = [pick(0, a), pick(1, b), pick(2, c)];
                     if s != [0, 0, 0] {
-                        out.push(x + self.offset(Self::code(s)));
+                        out.push(Self::code(s));
                     }
                 }
             }
