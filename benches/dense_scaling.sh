@@ -14,9 +14,8 @@
 # samples, whose solid-fraction estimate costs more per particle on the wider beds), the
 # stages' thread CPU per particle-step, summed and each (forces, integration, neighbour build,
 # exchange: the step itself, the figure to compare across sizes), the coordination number and
-# kinetic energy at the end (the kinetic energy per particle the same at every size when the
-# tiling is seamless; the coordination number of the untiled bed leaves out its contacts
-# through the periodic faces, about 3 %), bytes per particle and the contact count.
+# kinetic energy at the end (the kinetic energy per copy the same at every size when the
+# tiling is seamless), bytes per particle and the contact count.
 #
 #   REPEATS=1 STEPS=2000 benches/dense_scaling.sh [K...]     (default K: 1 3 10)
 #

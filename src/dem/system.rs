@@ -50,15 +50,20 @@ pub struct Physics {
 }
 
 impl Physics {
+    /// The neighbour cutoff, 2 r_max + skin: the farthest two centres can be and still be
+    /// listed as a pair.
+    pub fn cutoff(&self) -> f64 {
+        2.0 * self.max_radius + self.skin
+    }
     /// The box outside which a particle has left the scene and is removed: the bounds grown
     /// by one neighbour cutoff (2 r_max + skin), so a particle touching a wall on the boundary
     /// is never removed.
     pub fn removal_box(&self) -> (V3, V3) {
-        let m = V3::repeat(2.0 * self.max_radius + self.skin);
+        let m = V3::repeat(self.cutoff());
         (self.bounds.0 - m, self.bounds.1 + m)
     }
     pub fn neighbour_grid(&self) -> CellGrid {
-        self.grid(2.0 * self.max_radius + self.skin)
+        self.grid(self.cutoff())
     }
     /// The cells of the order keys (`dem::order`): a particle diameter, not the neighbour
     /// cutoff, so that the order (and with it the physics) does not depend on the skin.

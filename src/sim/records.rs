@@ -260,9 +260,8 @@ impl<T: Transport> Simulation<'_, T> {
             // The images within a cutoff of the periodic faces, as the domain's ghosts, so
             // that the contacts through the faces are found too (each counted once, at its
             // lower-id end: `cases::contact_metrics`).
-            let cutoff = 2.0 * phys.max_radius + phys.skin;
             for i in 0..n {
-                for code in per.codes_near(&store.p.pos[i], cutoff) {
+                for code in per.codes_near(&store.p.pos[i], phys.cutoff()) {
                     let s = store.p.state(i);
                     store.p.push_ghost(&s);
                     store.images.push(code);

@@ -71,7 +71,7 @@ pub(super) fn resolve(
     if let Err(e) = partitioners::by_name(partitioner.name()) {
         return Err(c.err("balance.partitioner", e.to_string()));
     }
-    let cutoff = 2.0 * phys.max_radius + phys.skin;
+    let cutoff = phys.cutoff();
     let cell_size = match raw.cell_size {
         None => cutoff,
         Some(v) => {
