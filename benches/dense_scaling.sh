@@ -9,11 +9,12 @@
 # in every copy, the copies joined through the periodic faces, so every particle starts in
 # the forces it had; K = 1, 3, 10 give 1.06e4, 9.6e4, 1.06e6 particles) and STEPS steps of
 # each timed from its checkpoint on one core (the restart sorts the tiled store into the
-# Morton order of the wide box, as any run's is). Printed per size: particles, the step
-# loop's ns per particle-step (`measured_wall_s`: the steps and the packing case's output
-# samples, whose solid-fraction estimate costs more per particle on the wider beds), the
-# stages' thread CPU per particle-step, summed and each (forces, integration, neighbour build,
-# exchange: the step itself, the figure to compare across sizes), the coordination number and
+# Morton order of the wide box, as any run's is), with output samples only at its end (the
+# scene's default cadence, a hundredth of the end time, would sample every 10-20 steps on the
+# tiled beds, which start at step 1, and once on the untiled one). Printed per size:
+# particles, the step loop's ns per particle-step (`measured_wall_s`, the figure to compare
+# across sizes), the stages' thread CPU per particle-step, summed and each (forces,
+# integration, neighbour build, exchange), the coordination number and
 # kinetic energy at the end (the kinetic energy per copy the same at every size when the
 # tiling is seamless), bytes per particle and the contact count.
 #
@@ -89,7 +90,8 @@ for r in $(seq "$repeats"); do
     "$bin" sim "$scene" -q --json --threads 1 "${S[@]}" --set end_time="$(t "$start")" \
       --restart "$ck" > "$work/base$k.json"
     taskset -c "$cpu" "$bin" sim "$scene" -q --json --threads 1 "${S[@]}" \
-      --set end_time="$(t $((start + steps)))" --restart "$ck" > "$work/d$k.json"
+      --set end_time="$(t $((start + steps)))" --set output.every="$(t "$steps")" \
+      --restart "$ck" > "$work/d$k.json"
     python3 - "$work/base$k.json" "$work/d$k.json" "$steps" <<'PY'
 import json, sys
 b, d = (json.load(open(f)) for f in sys.argv[1:3])

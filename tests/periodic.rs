@@ -614,7 +614,7 @@ fn assert_lists_are_minimum_image(dom: &Domain, what: &str) -> usize {
                 (ca, _) => Periodic::opposite(ca),
             };
             assert_eq!(
-                c.shift[s],
+                c.shift(s).expect("a periodic store has image codes"),
                 per.offset(rel_code),
                 "{what}: slot {ia}-{ib} on rank {}",
                 r.id
@@ -628,7 +628,11 @@ fn assert_lists_are_minimum_image(dom: &Domain, what: &str) -> usize {
                         .unwrap_or_else(|| panic!("{what}: slot {ia}-{ib} out of reach")),
                 ),
             };
-            assert_eq!(c.shift[s], per.offset(m), "{what}: slot {ia}-{ib} image");
+            assert_eq!(
+                c.shift(s),
+                Some(per.offset(m)),
+                "{what}: slot {ia}-{ib} image"
+            );
         }
     }
     // Each row's partners and the image each is seen at (the row's particle is owned, so

@@ -189,7 +189,7 @@ pub fn compute_using<R: Rolling, T: Tangential>(
     p.force[from..].fill(V3::zeros());
     p.torque[from..].fill(V3::zeros());
     p.sums_zero = false;
-    let (contacts, deep) = if c.shift.is_empty() {
+    let (contacts, deep) = if c.image.is_empty() {
         pair_pass::<R, T, false>(kernel, c, p, table, dt)
     } else {
         pair_pass::<R, T, true>(kernel, c, p, table, dt)
@@ -304,7 +304,11 @@ fn pairs_avx512<R: Rolling, T: Tangential, const PERIODIC: bool>(
 /// `dem::periodic`), its squared length and the sum of radii.
 #[inline(always)]
 fn separation<const PERIODIC: bool>(c: &Contacts, p: &Particles, s: usize) -> (V3, f64, f64) {
-    let shift = if PERIODIC { &c.shift[s] } else { &ZERO };
+    let shift = if PERIODIC {
+        &c.offsets[c.image[s] as usize]
+    } else {
+        &ZERO
+    };
     separation_of::<PERIODIC>(c.pairs[s], shift, &p.pos, &p.radius)
 }
 
@@ -369,15 +373,19 @@ fn touching_slots<const PERIODIC: bool>(c: &mut Contacts, p: &Particles) {
         let mut nc = 0;
         {
             let (pairs, entry) = (&c.pairs[start..end], &c.entry[start..end]);
-            let shift = if PERIODIC {
-                &c.shift[start..end]
+            let (image, offsets) = if PERIODIC {
+                (&c.image[start..end], &c.offsets[..])
             } else {
-                &[][..]
+                (&[][..], &[][..])
             };
             let (pos, radius) = (&p.pos[..], &p.radius[..]);
             let out = &mut touching[..n + 1];
             for k in 0..end - start {
-                let sh = if PERIODIC { &shift[k] } else { &ZERO };
+                let sh = if PERIODIC {
+                    &offsets[image[k] as usize]
+                } else {
+                    &ZERO
+                };
                 let (_, d2, rsum) = separation_of::<PERIODIC>(pairs[k], sh, pos, radius);
                 // Negated so that a NaN distance counts as touching, as in `pairs_scalar`.
                 #[allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -611,7 +619,8 @@ fn pair_lanes<R: Rolling, T: Tangential, const PERIODIC: bool, const N: usize>(
     let b: [usize; N] = std::array::from_fn(|l| c.pairs[slots[l]].1 as usize);
     let (pa, pb) = (lanes3(&p.pos, &a), lanes3(&p.pos, &b));
     let d = if PERIODIC {
-        (pb + lanes3(&c.shift, slots)) - pa
+        let code: [usize; N] = std::array::from_fn(|l| c.image[slots[l]] as usize);
+        (pb + lanes3(&c.offsets, &code)) - pa
     } else {
         pb - pa
     };
@@ -863,6 +872,7 @@ mod tests {
     use crate::dem::material::{Material, RollingLaw};
     use crate::dem::neighbour::{CellGrid, HistoryRows};
     use crate::dem::particles::ParticleState;
+    use crate::dem::periodic::{CODES, NO_SHIFT};
     use crate::util::Rng;
 
     fn store(seed: u64, spring: bool) -> (Contacts, Particles) {
@@ -985,14 +995,18 @@ mod tests {
         let (mut c0, p0) = store(7, t.keeps_rolling_spring());
         if periodic {
             let mut rng = Rng::new(9);
-            c0.shift = (0..c0.pairs.len())
-                .map(|s| {
-                    if s % 3 == 0 {
-                        V3::new(rng.uniform(-1e-3, 1e-3), 0.0, rng.uniform(-1e-3, 1e-3))
-                    } else {
+            // Arbitrary offsets (the kernels must agree on any), the no-shift code's zero.
+            c0.offsets = (0..CODES)
+                .map(|k| {
+                    if k == NO_SHIFT {
                         V3::zeros()
+                    } else {
+                        V3::new(rng.uniform(-1e-3, 1e-3), 0.0, rng.uniform(-1e-3, 1e-3))
                     }
                 })
+                .collect();
+            c0.image = (0..c0.pairs.len())
+                .map(|s| if s % 3 == 0 { (s % 26) as u8 } else { NO_SHIFT })
                 .collect();
         }
         let kick = Some(Kick {

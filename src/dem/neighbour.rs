@@ -25,7 +25,7 @@ use super::contact::History;
 use super::memory::{part, total, Part};
 use super::order;
 use super::particles::{Particles, V3};
-use super::periodic::{Periodic, NO_SHIFT};
+use super::periodic::{Periodic, CODES, NO_SHIFT};
 use super::walls::{Wall, WallFrame};
 
 /// A uniform grid of cells over a box, with a cell edge per axis. Positions outside are
@@ -210,10 +210,14 @@ pub struct Contacts {
     /// order of (later end, earlier end) in the order of the sums: the pass streams through
     /// the later ends, and the earlier ones it reads lie behind it, streamed in already.
     pub pairs: Vec<(u32, u32)>,
-    /// Per slot, the image shift of the higher-id particle relative to the lower-id one
-    /// (`dem::periodic`): the force loop takes `d = (x_hi + shift) - x_lo`. Empty without
-    /// periodic axes.
-    pub shift: Vec<V3>,
+    /// Per slot, the image code (`dem::periodic`) of the higher-id particle relative to the
+    /// lower-id one, `NO_SHIFT` for none: the force loop takes `d = (x_hi + offsets[code]) -
+    /// x_lo`. A byte, not the 24-byte shift itself: the pass streams this array at every
+    /// step (it was the largest of a periodic bed's structures). Empty without periodic axes.
+    pub image: Vec<u8>,
+    /// The displacement of each image code (`Periodic::offset`, exact), indexed by code;
+    /// empty without periodic axes.
+    pub offsets: Vec<V3>,
     /// Per entry (`entry`), the tangential spring (`History::tangential`); entry 0 zeros.
     pub tangential: Vec<V3>,
     /// Per entry, the EPSD rolling spring (`History::rolling`), only when `spring`; empty
@@ -498,7 +502,8 @@ impl Contacts {
             self.far = far_particles(&self.pairs, &place, n_owned);
         }
 
-        self.shift.clear();
+        self.image.clear();
+        self.offsets.clear();
         if let Some((per, codes)) = images {
             // Slot (a, b), a the lower id: b's image relative to a's. One of them is owned
             // (no shift); a ghost's code maps its owner's position next to the owned one.
@@ -507,14 +512,15 @@ impl Contacts {
                     .checked_sub(n_owned)
                     .map_or(NO_SHIFT, |g| codes[g])
             };
-            self.shift.extend(self.pairs.iter().map(|&(a, b)| {
+            self.offsets.extend((0..CODES).map(|k| per.offset(k)));
+            self.image.extend(self.pairs.iter().map(|&(a, b)| {
                 let (ca, cb) = (code(a), code(b));
                 if cb != NO_SHIFT {
-                    per.offset(cb)
+                    cb
                 } else if ca != NO_SHIFT {
-                    per.offset(Periodic::opposite(ca))
+                    Periodic::opposite(ca)
                 } else {
-                    V3::zeros()
+                    NO_SHIFT
                 }
             }));
         }
@@ -613,7 +619,7 @@ impl Contacts {
         cut(&mut self.nbr);
         cut(&mut self.src);
         cut(&mut self.pairs);
-        cut(&mut self.shift);
+        cut(&mut self.image);
         cut(&mut self.entry);
         // Contacts that start touching before the next build take entries beyond the carried
         // ones: a sixteenth more room now, so that the first of them does not double the arrays.
@@ -666,6 +672,12 @@ impl Contacts {
         out
     }
 
+    /// The image shift of slot `s`'s higher-id particle relative to its lower-id one (zero for
+    /// a pair without a face between them); None without periodic axes.
+    pub fn shift(&self, s: usize) -> Option<V3> {
+        self.image.get(s).map(|&k| self.offsets[k as usize])
+    }
+
     /// Each list's and slot array's bytes (`dem::memory`), the build's scratch included.
     pub fn memory(&self) -> Vec<Part> {
         vec![
@@ -673,7 +685,8 @@ impl Contacts {
             part("contacts.nbr", &self.nbr),
             part("contacts.src", &self.src),
             part("contacts.pairs", &self.pairs),
-            part("contacts.shift", &self.shift),
+            part("contacts.image", &self.image),
+            part("contacts.offsets", &self.offsets),
             part("contacts.tangential", &self.tangential),
             part("contacts.rolling", &self.rolling),
             part("contacts.entry", &self.entry),

@@ -8,8 +8,8 @@
 //!   waits for a rebuild, whose timing depends on the decomposition and the scheme);
 //! - a ghost seen across a face keeps its owner's position bits and carries an image code
 //!   (`Store::images`); the neighbour build bins it at `pos + offset(code)`, and a pair slot
-//!   across the face carries the shift of its higher-id particle relative to its lower-id one
-//!   (`Contacts::shift`), so the force loop computes `d = (x_hi + shift) - x_lo` from the same
+//!   across the face carries the image code of its higher-id particle relative to its lower-id
+//!   one (`Contacts::image`), so the force loop computes `d = (x_hi + offset) - x_lo` from the same
 //!   bits on both ranks (and on one rank, where both particles see each other's image), and
 //!   the two sides' tangential histories never drift apart;
 //! - contact history is keyed by particle id, not by image, so it survives the wrap.
@@ -21,6 +21,9 @@ use super::particles::V3;
 /// Image code of "no shift": codes are `(sx + 1) + 3 (sy + 1) + 9 (sz + 1)` with each
 /// s in {-1, 0, 1}, the number of box lengths added along that axis.
 pub const NO_SHIFT: u8 = 13;
+
+/// How many image codes there are (0..CODES).
+pub const CODES: u8 = 27;
 
 /// The periodic axes of a box and their lengths.
 #[derive(Clone, Copy, Debug, PartialEq)]

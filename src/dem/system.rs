@@ -182,7 +182,7 @@ impl Store {
         c.pairs.iter().enumerate().map(move |(s, &(a, b))| {
             let (a, b) = (a as usize, b as usize);
             let rs = p.radius[a] + p.radius[b];
-            let xb = c.shift.get(s).map_or(p.pos[b], |o| p.pos[b] + o);
+            let xb = c.shift(s).map_or(p.pos[b], |o| p.pos[b] + o);
             (a, b, (rs - (xb - p.pos[a]).norm()) / rs)
         })
     }

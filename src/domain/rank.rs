@@ -627,7 +627,7 @@ impl Rank {
             t.cell_wall_checks[k as usize] += (c.wall_start[i + 1] - c.wall_start[i]) as u64;
         }
         t.cells = cells;
-        // A slot through a periodic face has an image shift (`Contacts::shift`, empty
+        // A slot through a periodic face has a non-zero image shift (`Contacts::shift`, None
         // without periodic axes).
         let keys: Vec<Option<(u32, u32, bool)>> = c
             .pairs
@@ -636,7 +636,7 @@ impl Rank {
             .map(|(s, &(a, b))| {
                 ((a as usize) < n).then(|| {
                     let (x, y) = (global[a as usize], global[b as usize]);
-                    let image = c.shift.get(s).is_some_and(|d| *d != V3::zeros());
+                    let image = c.shift(s).is_some_and(|d| d != V3::zeros());
                     (x.min(y), x.max(y), image)
                 })
             })
