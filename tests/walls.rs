@@ -802,6 +802,36 @@ fn drum_metrics_on_a_tilted_bed() {
         "mean tracked speed {got} against {want} (sigma of the mean {sigma})"
     );
     assert!(noisy.sums.iter().zip(&exact.sums).any(|(a, b)| a.0 != b.0));
+
+    // The speed along lines parallel to the surface (which passes through the axis here):
+    // 3 r deep every particle within 2 r of a point is in the flowing layer (0.1 m/s
+    // downhill); 10 r deep every one turns with the bed, whose downhill component on a line
+    // parallel to the surface is the same everywhere on it, uphill, 1 rad/s times the
+    // line's distance from the axis (0.015 m/s; the particles lie 8-12 r deep, so their
+    // mean only about). A line through the wrong origin or along the wrong direction books
+    // particles of other depths.
+    let along: Vec<f64> = (0..17).map(|k| -0.04 + 0.005 * k as f64).collect();
+    let line = |depth: f64| {
+        dembal::cases::drum::surface_profile(&p, &walls, 30.0, -depth, &along, 2.0 * r).unwrap()
+    };
+    let (flowing, turning) = (line(3.0 * r), line(10.0 * r));
+    for (k, (f, t)) in flowing.iter().zip(&turning).enumerate() {
+        assert!(
+            f.1 > 5 && t.1 > 5,
+            "point {k}: {} and {} particles",
+            f.1,
+            t.1
+        );
+        let (vf, vt) = (f.0 / f.1 as f64, t.0 / t.1 as f64);
+        assert!(
+            (vf.abs() - 0.1).abs() < 1e-12,
+            "point {k}, 3 r deep: {vf} m/s downhill, expected 0.1"
+        );
+        assert!(
+            vt * vf < 0.0 && (vt.abs() - 0.015).abs() < 0.0015,
+            "point {k}, 10 r deep: {vt} m/s downhill, expected 0.015 uphill (flow {vf})"
+        );
+    }
 }
 
 #[test]

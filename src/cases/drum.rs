@@ -274,17 +274,15 @@ pub fn surface_profile(
     let mut out = vec![(0.0, 0); along.len()];
     for i in 0..p.n_owned {
         let (u, w) = f.cross(&(p.pos[i] - f.c.base));
-        let n = u * f.up.0 + w * f.up.1 - height;
-        if n.abs() >= reach {
+        // Farther than `reach` from the line, so from every point on it.
+        if (u * f.up.0 + w * f.up.1 - height).abs() >= reach {
             continue;
         }
-        let x = f.downhill((u, w));
         let vd = f.downhill(f.cross(&p.vel[i]));
-        for (k, &a) in along.iter().enumerate() {
-            if (x - a) * (x - a) + n * n < reach * reach {
-                out[k].0 += vd;
-                out[k].1 += 1;
-            }
+        let origin = (height * f.up.0, height * f.up.1);
+        for k in ProfileFrame::on_line((u, w), origin, f.down, along, reach) {
+            out[k].0 += vd;
+            out[k].1 += 1;
         }
     }
     Some(out)
@@ -338,13 +336,25 @@ impl<'a> ProfileFrame<'a> {
     /// cross-section point relative to the axis.
     fn near<'s>(
         &self,
-        (u, w): (f64, f64),
+        at: (f64, f64),
         stations: &'s [f64],
         reach: f64,
     ) -> impl Iterator<Item = usize> + 's {
-        let up = self.up;
-        stations.iter().enumerate().filter_map(move |(k, &s)| {
-            let (du, dw) = (u - s * up.0, w - s * up.1);
+        Self::on_line(at, (0.0, 0.0), self.up, stations, reach)
+    }
+
+    /// The points `origin + t dir` (cross-section components relative to the axis), t from
+    /// `ts`, within `reach` of the cross-section point `(u, w)`: the one test of which points
+    /// of a profile a particle is booked at.
+    fn on_line<'s>(
+        (u, w): (f64, f64),
+        origin: (f64, f64),
+        dir: (f64, f64),
+        ts: &'s [f64],
+        reach: f64,
+    ) -> impl Iterator<Item = usize> + 's {
+        ts.iter().enumerate().filter_map(move |(k, &t)| {
+            let (du, dw) = (u - (origin.0 + t * dir.0), w - (origin.1 + t * dir.1));
             (du * du + dw * dw < reach * reach).then_some(k)
         })
     }
