@@ -272,6 +272,8 @@ pub fn surface_profile(
 ) -> Option<Vec<(f64, usize)>> {
     let f = ProfileFrame::new(walls, angle_deg)?;
     let mut out = vec![(0.0, 0); along.len()];
+    // The line's point at the normal through the axis.
+    let origin = (height * f.up.0, height * f.up.1);
     for i in 0..p.n_owned {
         let (u, w) = f.cross(&(p.pos[i] - f.c.base));
         // Farther than `reach` from the line, so from every point on it.
@@ -279,7 +281,6 @@ pub fn surface_profile(
             continue;
         }
         let vd = f.downhill(f.cross(&p.vel[i]));
-        let origin = (height * f.up.0, height * f.up.1);
         for k in ProfileFrame::on_line((u, w), origin, f.down, along, reach) {
             out[k].0 += vd;
             out[k].1 += 1;
