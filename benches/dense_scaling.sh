@@ -16,7 +16,10 @@
 # across sizes), the stages' thread CPU per particle-step, summed and each (forces,
 # integration, neighbour build, exchange), the coordination number and
 # kinetic energy at the end (the kinetic energy per copy the same at every size when the
-# tiling is seamless), bytes per particle and the contact count.
+# tiling is seamless), bytes per particle and the contact count. With REPEATS > 1 a summary
+# follows: per size the median and the fastest of the step loop, and its ratio to the first
+# size's run in the same sweep (a minute or two apart), median and range over the sweeps; on a
+# machine whose speed drifts within the hour the sweep's ratio moves less than the times do.
 #
 #   REPEATS=1 STEPS=2000 benches/dense_scaling.sh [K...]     (default K: 1 3 10)
 #
@@ -92,7 +95,7 @@ for r in $(seq "$repeats"); do
     taskset -c "$cpu" "$bin" sim "$scene" -q --json --threads 1 "${S[@]}" \
       --set end_time="$(t $((start + steps)))" --set output.every="$(t "$steps")" \
       --restart "$ck" > "$work/d$k.json"
-    python3 - "$work/base$k.json" "$work/d$k.json" "$steps" <<'PY'
+    python3 - "$work/base$k.json" "$work/d$k.json" "$steps" "$r" "$work/rows" <<'PY'
 import json, sys
 b, d = (json.load(open(f)) for f in sys.argv[1:3])
 steps = int(sys.argv[3])
@@ -104,7 +107,24 @@ m = d["metrics"]
 print(f"{d['particles']:>10} {steps:>8} {1e9 * d['measured_wall_s'] / ps:>10.1f} {sum(ns):>10.1f} {st:>26} "
       f"{m['coordination_number']:>8.2f} {m['kinetic_energy_j']:>12.3e} "
       f"{d['bytes_per_particle']:>10.0f} {m['contacts']:>10.0f}")
+with open(sys.argv[5], "a") as f:
+    f.write(f"{sys.argv[4]} {d['particles']} {1e9 * d['measured_wall_s'] / ps}\n")
 PY
   done
 done
+if [ "$repeats" -gt 1 ]; then
+  python3 - "$work/rows" <<'PY'
+import statistics, sys
+rows = [line.split() for line in open(sys.argv[1])]
+sizes = list(dict.fromkeys(int(n) for _, n, _ in rows))
+ns = {(int(r), int(n)): float(x) for r, n, x in rows}
+sweeps = sorted({int(r) for r, _, _ in rows})
+print(f"{'particles':>10} {'median_ns':>10} {'fastest_ns':>10} {'sweep ratio: median':>20} {'range':>14}")
+for n in sizes:
+    xs = [ns[(r, n)] for r in sweeps]
+    q = [ns[(r, n)] / ns[(r, sizes[0])] for r in sweeps]
+    print(f"{n:>10} {statistics.median(xs):>10.1f} {min(xs):>10.1f} {statistics.median(q):>20.2f} "
+          f"{min(q):>6.2f}-{max(q):.2f}")
+PY
+fi
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
