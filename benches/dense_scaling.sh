@@ -18,7 +18,7 @@
 # kinetic energy at the end (the kinetic energy per copy the same at every size when the
 # tiling is seamless), bytes per particle and the contact count. With REPEATS > 1 a summary
 # follows: per size the median and the fastest of the step loop, and its ratio to the first
-# size's run in the same sweep (a minute or two apart), median and range over the sweeps; on a
+# size's run in the same sweep (minutes apart), median and range over the sweeps; on a
 # machine whose speed drifts within the hour the sweep's ratio moves less than the times do.
 #
 #   REPEATS=1 STEPS=2000 benches/dense_scaling.sh [K...]     (default K: 1 3 10)
