@@ -21,12 +21,20 @@
 # size's run in the same sweep (minutes apart), median and range over the sweeps; on a
 # machine whose speed drifts within the hour the sweep's ratio moves less than the times do.
 #
+# With ROUNDS=N the sizes run in one process instead (examples/flat_cost.rs): every bed
+# restored side by side, then N rounds in which each steps about WORK particle-steps (default
+# 2e6: a few tenths of a second) in turn on one core, so every size is timed within the same
+# second of the machine; printed per round and summed up as the sweeps are (median, fastest,
+# ratio to the first size within the round), with each bed's digest at the end.
+#
 #   REPEATS=1 STEPS=2000 benches/dense_scaling.sh [K...]     (default K: 1 3 10)
+#   ROUNDS=30 benches/dense_scaling.sh                       (the sizes in one process)
 #
 # Environment: REPEATS (1: the sizes in turn, each repeat a sweep), STEPS (2000), SETTLE
 # (200000), BENCH_CPU (0), DENSE_SCALING_CACHE (/var/tmp/dembal-dense-scaling: the settled bed,
 # the templates and the tiled checkpoints; delete it after a change to the scene), DEMBAL_BIN
-# (the release build), TILE_BIN (the tile_bed example's build). The 1e6 bed takes about 1 GB
+# (the release build), TILE_BIN (the tile_bed example's build), ROUNDS (0: the sweeps), WORK
+# (2000000), FLAT_BIN (the flat_cost example's build). The 1e6 bed takes about 1 GB
 # of memory, its tiled checkpoint about 0.5 GB of disk.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -82,6 +90,21 @@ for k in "${ks[@]}"; do
   "$tile" "$src" "$cache/template-k$k/bench-dense_step0000000001.ckpt" "$k" "$ck"
   rm -rf "$cache/template-k$k"
 done
+
+rounds=${ROUNDS:-0}
+if [ "$rounds" -gt 0 ]; then
+  flat=${FLAT_BIN:-$target/release/examples/flat_cost}
+  [ -x "$flat" ] || cargo build --release --example flat_cost
+  beds=()
+  for k in "${ks[@]}"; do
+    sets "$k"
+    beds+=("$cache/k$k.ckpt" "${S[@]}" --set end_time=1.0)
+  done
+  echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+  taskset -c "$cpu" "$flat" "$scene" "$rounds" "${WORK:-2000000}" "${beds[@]}"
+  echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
+  exit 0
+fi
 
 printf "%10s %8s %10s %10s %26s %8s %12s %10s %10s\n" particles steps loop_ns stages_ns "each (f/i/n/x)" coord "KE (J)" bytes/p contacts
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"

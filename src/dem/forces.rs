@@ -1014,6 +1014,31 @@ mod tests {
         (c, p)
     }
 
+    /// A build gives the carried contacts their entries in slot order, so that the pair pass
+    /// reads the springs as a stream, and each slot its own spring back. (In row order, as
+    /// before, a pair found in its earlier end's row took an entry out of slot order.)
+    #[test]
+    fn a_build_gives_the_carried_springs_entries_in_slot_order() {
+        let n = 2000;
+        let (c0, p) = store(3, true, n);
+        let side = 0.02 * (n as f64 / 600.0).cbrt();
+        let grid = CellGrid::new(V3::zeros(), V3::new(side, side, side), 2.5e-3);
+        let mut c = Contacts::default();
+        c.spring = true;
+        c.build(&p, &grid, 2e-4, &[], &[], &c0.export_history(&p), None);
+        assert_eq!(c.pairs, c0.pairs);
+        let entries: Vec<u32> = c.entry.iter().copied().filter(|&e| e != 0).collect();
+        assert!(entries.len() > 1000, "only {} carried", entries.len());
+        assert!(
+            entries.windows(2).all(|w| w[0] < w[1]),
+            "entries out of slot order"
+        );
+        for s in 0..c.pairs.len() {
+            assert_eq!(c.is_active(s), c0.is_active(s), "slot {s}");
+            assert_eq!(c.history(s), c0.history(s), "slot {s}");
+        }
+    }
+
     fn table(laws: [RollingLaw; 2]) -> PairTable {
         let m = |e: f64, mu: f64| Material {
             name: "m".into(),

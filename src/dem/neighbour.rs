@@ -15,9 +15,10 @@
 //!   the physics does not depend on which non-touching pairs the list happens to hold;
 //! - only touching pairs hold a history: a slot that touches has an entry
 //!   (`Contacts::entry`) in the spring arrays, taken when it starts touching and given back
-//!   when it stops; every apart slot reads entry 0, which holds zeros. On a settled bed about
-//!   two of three listed pairs touch, so the apart third costs 4 bytes instead of a 24-byte
-//!   spring (48 with a rolling spring).
+//!   when it stops (a build gives the carried contacts theirs in slot order, so the force
+//!   pass reads the springs as a stream); every apart slot reads entry 0, which holds zeros.
+//!   On a settled bed about two of three listed pairs touch, so the apart third costs 4
+//!   bytes instead of a 24-byte spring (48 with a rolling spring).
 //!
 //! History survives rebuilds and migrations as `HistoryRows`: per owned particle, its active
 //! contacts keyed by partner id (or wall index), exported before a rebuild and merged back in.
@@ -257,11 +258,14 @@ pub struct Contacts {
 
 /// Stores of at least this many particles (owned and ghost) fetch ahead what the pair pass
 /// will read (`Contacts::far`, `forces`); smaller ones do not. The fetches pay once the
-/// arrays (about 330 bytes a particle) outgrow the last-level cache: measured on the
-/// scaling bed (README, Benchmarks), the force stage 9 % faster at 1e6 particles and 8 % at
-/// 3e5, but 2 % slower at 1e5 and 1-8 % at 1e4 (the settled bed's 8 %), where every line
-/// is in cache already and a fetch is only an instruction more.
-pub const FETCH_FROM: usize = 200_000;
+/// arrays (about 330 bytes a particle) outgrow the caches: on the scaling bed (README,
+/// Benchmarks) the force stage 9 % faster at 1e6 particles and 8 % at 3e5, but 1-8 % slower
+/// at 1e4 (the settled bed's 8 %), where every line is in cache already and a fetch is only
+/// an instruction more. The dense bed of 1e5 particles (33 MB, the last-level cache's size)
+/// gains too, timed beside the 1e4 and 1e6 beds in one process (`examples/flat_cost.rs`):
+/// from 2e5 to 5e4 took its ratio to the 1e4 bed from 1.15-1.39 to 1.18-1.23 (five
+/// interleaved pairs of runs).
+pub const FETCH_FROM: usize = 50_000;
 
 /// How far (in particles) from the particle whose turn it is the pass may first meet
 /// another before it counts as far (`Contacts::far`): closer ones are in lines the arrays'
@@ -535,13 +539,17 @@ impl Contacts {
             self.rolling.push(V3::zeros());
         }
         // Every slot starts apart, reading entry 0 (zeros); the carried contacts take entries
-        // below, in row order (close to slot order).
+        // below, in slot order, so that the pair pass reads the springs as one stream (taken
+        // in row order, a pair found in its earlier end's row got an entry far behind the
+        // stream on a store larger than the caches).
         self.entry.clear();
         self.entry.resize(np, 0);
         self.free.clear();
 
         // Merge the carried history into the computing slots (a history row is sorted by
-        // partner id, `export_history`).
+        // partner id, `export_history`): each slot's carried row first, through the rows.
+        const NONE: u32 = u32::MAX;
+        let mut carried_at = vec![NONE; np];
         for i in 0..n_owned {
             let (ha, hb) = (history.start[i] as usize, history.start[i + 1] as usize);
             if ha == hb {
@@ -555,13 +563,19 @@ impl Contacts {
                     // The lower-id side's row, or the owned side of a pair with a ghost.
                     let j = nbr[k] as usize;
                     let computes = p.id[i] < p.id[j] || j >= n_owned;
-                    if computes && self.entry[s] == 0 {
-                        self.start(s);
-                        self.set_history(s, &history.hist[ha + h]);
+                    if computes && carried_at[s] == NONE {
+                        carried_at[s] = (ha + h) as u32;
                     }
                 }
             }
         }
+        for (s, &h) in carried_at.iter().enumerate() {
+            if h != NONE {
+                self.start(s);
+                self.set_history(s, &history.hist[h as usize]);
+            }
+        }
+        drop(carried_at);
 
         // Wall candidates.
         self.wall_start.clear();
