@@ -258,13 +258,14 @@ pub struct Contacts {
 
 /// Stores of at least this many particles (owned and ghost) fetch ahead what the pair pass
 /// will read (`Contacts::far`, `forces`); smaller ones do not. The fetches pay once the
-/// arrays (about 330 bytes a particle) outgrow the caches: on the scaling bed (README,
-/// Benchmarks) the force stage 9 % faster at 1e6 particles and 8 % at 3e5, but 1-8 % slower
-/// at 1e4 (the settled bed's 8 %), where every line is in cache already and a fetch is only
-/// an instruction more. The dense bed of 1e5 particles (33 MB, the last-level cache's size)
-/// gains too, timed beside the 1e4 and 1e6 beds in one process (`examples/flat_cost.rs`):
-/// from 2e5 to 5e4 took its ratio to the 1e4 bed from 1.15-1.39 to 1.18-1.23 (five
-/// interleaved pairs of runs).
+/// arrays (about 330 bytes a particle) outgrow the caches: on the collapsing scaling bed
+/// (README, Benchmarks) the force stage 9 % faster at 1e6 particles and 8 % at 3e5, but 2 %
+/// slower at 1e5 and 1-8 % at 1e4 (the settled bed's 8 %), where every line is in cache
+/// already and a fetch is only an instruction more. The settled dense bed of 1e5 particles
+/// (33 MB, the last-level cache's size) gains, timed beside the 1e4 and 1e6 beds in one
+/// process (`examples/flat_cost.rs`): from 2e5 to 5e4 took its ratio to the 1e4 bed from
+/// 1.15-1.39 to 1.18-1.23 (five interleaved pairs of runs), hence 5e4, above the settled 1e4
+/// beds.
 pub const FETCH_FROM: usize = 50_000;
 
 /// How far (in particles) from the particle whose turn it is the pass may first meet
