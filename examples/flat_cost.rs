@@ -1,8 +1,9 @@
 //! The sizes of benches/dense_scaling.sh stepped in turn in one process: every bed restored
 //! from its checkpoint side by side, then, round after round, each stepped for about the same
-//! number of particle-steps (a fraction of a second) on the one thread. So every size runs within the same second of the machine: on a VM
-//! whose speed drifts by a third within minutes, runs of one size after another (the bench's
-//! sweep, a few minutes apart) compare the hours as much as the sizes.
+//! number of particle-steps (a fraction of a second) on the one thread. So every size runs
+//! within the same second of the machine: on a VM whose speed drifts by a third within
+//! minutes, runs of one size after another (the bench's sweep, a few minutes apart) compare
+//! the hours as much as the sizes.
 //!
 //! ```text
 //! cargo run --release --example flat_cost -- SCENE ROUNDS WORK CKPT [--set K=V ...] [CKPT ...]
@@ -27,7 +28,6 @@ use dembal::domain::InProcess;
 use dembal::sim::{checkpoint, Simulation};
 use std::io::Write;
 use std::path::Path;
-use std::time::Instant;
 
 /// The binary's allocator (large blocks on huge pages), so that the beds sit in memory as
 /// they do under `dembal sim`.
@@ -113,7 +113,7 @@ fn main() {
     for round in 1..=rounds {
         let mut line = format!("round {round:3}:");
         for (b, s) in sims.iter_mut().enumerate() {
-            let (t0, m0) = (Instant::now(), monotonic_ns());
+            let t0 = monotonic_ns();
             let mut rebuilt = false;
             for _ in 0..per_turn[b] {
                 rebuilt |= s
@@ -121,10 +121,12 @@ fn main() {
                     .unwrap_or_else(|e| fail(e.to_string()))
                     .rebuilt;
             }
-            let x = 1e9 * t0.elapsed().as_secs_f64() / (n[b] * per_turn[b]) as f64;
+            // One clock for the turn's time and its span (the one `Instant` reads on Linux).
+            let t1 = monotonic_ns();
+            let x = (t1 - t0) as f64 / (n[b] * per_turn[b]) as f64;
             ns[b].push(x);
             if let Some(f) = turns.as_mut() {
-                writeln!(f, "{b} {m0} {}", monotonic_ns()).unwrap_or_else(|e| fail(e.to_string()));
+                writeln!(f, "{b} {t0} {t1}").unwrap_or_else(|e| fail(e.to_string()));
             }
             line += &format!(" {x:7.1}{}", if rebuilt { '*' } else { ' ' });
         }

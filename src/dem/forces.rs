@@ -919,11 +919,22 @@ mod tests {
     use crate::dem::periodic::{CODES, NO_SHIFT};
     use crate::util::Rng;
 
+    /// The side of the cube that holds `n` particles at `store`'s density (600 in 20 mm).
+    fn side(n: u64) -> f64 {
+        0.02 * (n as f64 / 600.0).cbrt()
+    }
+
+    /// The cell grid `store` builds its lists on.
+    fn grid(n: u64) -> CellGrid {
+        let side = side(n);
+        CellGrid::new(V3::zeros(), V3::new(side, side, side), 2.5e-3)
+    }
+
     /// `n` particles in a cube of the same density at every `n` (600 in 20 mm).
     fn store(seed: u64, spring: bool, n: u64) -> (Contacts, Particles) {
         let mut rng = Rng::new(seed);
         let mut p = Particles::default();
-        let side = 0.02 * (n as f64 / 600.0).cbrt();
+        let side = side(n);
         for id in 0..n {
             let r = rng.uniform(0.8e-3, 1.2e-3);
             p.push_owned(&ParticleState {
@@ -956,7 +967,7 @@ mod tests {
         }
         // Two coincident centres (the fixed normal).
         p.pos[1] = p.pos[0];
-        let grid = CellGrid::new(V3::zeros(), V3::new(side, side, side), 2.5e-3);
+        let grid = grid(n);
         let mut c = Contacts::default();
         c.spring = spring;
         c.build(
@@ -1021,8 +1032,7 @@ mod tests {
     fn a_build_gives_the_carried_springs_entries_in_slot_order() {
         let n = 2000;
         let (c0, p) = store(3, true, n);
-        let side = 0.02 * (n as f64 / 600.0).cbrt();
-        let grid = CellGrid::new(V3::zeros(), V3::new(side, side, side), 2.5e-3);
+        let grid = grid(n);
         let mut c = Contacts::default();
         c.spring = true;
         c.build(&p, &grid, 2e-4, &[], &[], &c0.export_history(&p), None);
